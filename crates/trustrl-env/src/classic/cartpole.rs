@@ -1,0 +1,135 @@
+//! CartPole-v1: a pole on a cart, pushed left or right (Barto, Sutton & Anderson 1983).
+//! Port of Gymnasium 1.4.0 `cartpole.py` (Euler integrator, reward 1 per step including the last).
+
+use super::{state_array, uniform};
+use crate::env::{check_discrete, Phase};
+use crate::{physical_params, BoxSpace, Discrete, Env, EnvRng, Info, Reset, Result, Space, Step};
+use rand::SeedableRng;
+
+physical_params! {
+    /// CartPole's physics, named as in Gymnasium (`env.unwrapped.<name>`).
+    pub struct CartPoleParams {
+        /// Gravitational acceleration, default 9.8 m/s².
+        gravity: 9.8, [0.0, 1000.0], "gravitational acceleration [m/s^2]";
+        /// Mass of the cart, default 1.0 kg.
+        masscart: 1.0, [1e-6, 1e6], "mass of the cart [kg]";
+        /// Mass of the pole, default 0.1 kg.
+        masspole: 0.1, [1e-6, 1e6], "mass of the pole [kg]";
+        /// Half the pole's length, default 0.5 m.
+        length: 0.5, [1e-6, 1e3], "half the pole's length [m]";
+        /// Magnitude of the push, default 10 N.
+        force_mag: 10.0, [0.0, 1e6], "magnitude of the push [N]";
+        /// Integration step, default 0.02 s.
+        tau: 0.02, [1e-6, 10.0], "seconds between state updates [s]";
+    }
+}
+
+/// Pole angle beyond which the episode terminates: 12° (computed as Gymnasium does).
+const THETA_THRESHOLD: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
+/// Cart position beyond which the episode terminates.
+const X_THRESHOLD: f64 = 2.4;
+
+/// CartPole-v1. Observation `[x, x_dot, theta, theta_dot]`, actions 0 (push left) and 1 (push right).
+#[derive(Debug, Clone)]
+pub struct CartPole {
+    pub params: CartPoleParams,
+    state: [f64; 4],
+    phase: Phase,
+    rng: EnvRng,
+    observation_space: Space,
+    action_space: Space,
+}
+
+impl Default for CartPole {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CartPole {
+    pub fn new() -> Self {
+        let high = [X_THRESHOLD * 2.0, f64::INFINITY, THETA_THRESHOLD * 2.0, f64::INFINITY].map(|v| v as f32);
+        CartPole {
+            params: CartPoleParams::default(),
+            state: [0.0; 4],
+            phase: Phase::Fresh,
+            rng: EnvRng::seed_from_u64(0),
+            observation_space: Space::Box(BoxSpace::new(high.map(|v| -v).to_vec(), high.to_vec())),
+            action_space: Space::Discrete(Discrete::new(2)),
+        }
+    }
+
+    fn obs(&self) -> [f32; 4] {
+        self.state.map(|v| v as f32)
+    }
+}
+
+impl Env for CartPole {
+    type Obs = [f32; 4];
+    type Act = usize;
+    type Params = CartPoleParams;
+
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 4]>> {
+        if let Some(s) = seed {
+            self.rng = EnvRng::seed_from_u64(s);
+        }
+        for v in &mut self.state {
+            *v = uniform(&mut self.rng, -0.05, 0.05);
+        }
+        self.phase = Phase::Running;
+        Ok(Reset { obs: self.obs(), info: Info::default() })
+    }
+
+    #[inline]
+    fn step(&mut self, action: &usize) -> Result<Step<[f32; 4]>> {
+        self.phase.check_step()?;
+        check_discrete(*action, 2)?;
+        let p = &self.params;
+        let total_mass = p.masspole + p.masscart;
+        let polemass_length = p.masspole * p.length;
+        let [mut x, mut x_dot, mut theta, mut theta_dot] = self.state;
+        let force = if *action == 1 { p.force_mag } else { -p.force_mag };
+        let costheta = theta.cos();
+        let sintheta = theta.sin();
+        let temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
+        let thetaacc = (p.gravity * sintheta - costheta * temp)
+            / (p.length * (4.0 / 3.0 - p.masspole * (costheta * costheta) / total_mass));
+        let xacc = temp - polemass_length * thetaacc * costheta / total_mass;
+        x += p.tau * x_dot;
+        x_dot += p.tau * xacc;
+        theta += p.tau * theta_dot;
+        theta_dot += p.tau * thetaacc;
+        self.state = [x, x_dot, theta, theta_dot];
+        let terminated = x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD;
+        self.phase = Phase::after(terminated);
+        Ok(Step { obs: self.obs(), reward: 1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })
+    }
+
+    fn params(&self) -> &CartPoleParams {
+        &self.params
+    }
+    fn params_mut(&mut self) -> &mut CartPoleParams {
+        &mut self.params
+    }
+    fn state(&self) -> Vec<f64> {
+        self.state.to_vec()
+    }
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        self.state = state_array(state)?;
+        self.phase = Phase::Running;
+        Ok(())
+    }
+    fn observe(&self) -> Option<[f32; 4]> {
+        (self.phase != Phase::Fresh).then(|| self.obs())
+    }
+    fn sample_action(&mut self) -> usize {
+        crate::Action::sample(&self.action_space, &mut self.rng)
+    }
+}

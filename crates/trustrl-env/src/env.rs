@@ -1,0 +1,375 @@
+//! The environment contract ([`Env`]) and its dynamically typed twin ([`DynEnv`]).
+//!
+//! `Env` is typed: each environment names its observation and action types (`[f32; 4]` and `usize` for
+//! CartPole), so stepping a concrete environment costs no allocation and no dispatch. `DynEnv` is the
+//! object-safe view over flat `f32` buffers that the registry ([`crate::make`]), vector environments
+//! and the CLI use; every `Env + Clone` is a `DynEnv`.
+//!
+//! Contract (Gymnasium 1.x, typed):
+//! - `reset(seed)` starts an episode; `Some(seed)` reseeds the environment's own RNG, `None` continues it.
+//! - `step(action)` returns observation, reward, **cost** (0 where the environment defines none),
+//!   `terminated` (a terminal state of the MDP: do not bootstrap) and `truncated` (cut short, e.g. by a
+//!   time limit: bootstrap from the observation), and a typed [`Info`].
+//! - Misuse is a typed [`EnvError`]: step before reset, step after the episode ended, an action outside
+//!   the space. Continuous actions out of bounds are clipped where Gymnasium clips them.
+
+use crate::{EnvError, EnvRng, PhysicalParams, Result, Space};
+use std::fmt::Debug;
+
+/// Summary of a finished episode, attached by [`crate::wrappers::EpisodeStats`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodeSummary {
+    /// Undiscounted sum of rewards.
+    pub ret: f64,
+    /// Undiscounted sum of costs.
+    pub cost: f64,
+    /// Number of steps.
+    pub length: u32,
+}
+
+/// Typed per-step information (Gymnasium's `info` dict, without string keys).
+///
+/// Fields are `None` where an environment or wrapper does not provide them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
+pub struct Info {
+    /// Probability of the sampled transition (toy-text environments).
+    pub prob: Option<f64>,
+    /// Bit `i` set ⇔ action `i` changes the state or is legal (Taxi's `action_mask`).
+    pub action_mask: Option<u64>,
+    /// Set on the step that ends an episode, by the episode-statistics wrapper.
+    pub episode: Option<EpisodeSummary>,
+}
+
+/// What `reset` returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reset<O> {
+    pub obs: O,
+    pub info: Info,
+}
+
+/// What `step` returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step<O> {
+    pub obs: O,
+    pub reward: f64,
+    /// Safety cost of this step; 0 where the environment defines none.
+    pub cost: f64,
+    /// The MDP reached a terminal state: the value of `obs` is 0, do not bootstrap.
+    pub terminated: bool,
+    /// The episode was cut short (time limit): bootstrap from `obs`.
+    pub truncated: bool,
+    pub info: Info,
+}
+
+impl<O> Step<O> {
+    /// `terminated || truncated`.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// An observation type: it can be written into a flat `f32` buffer.
+pub trait Observation: Clone + Debug + Send + 'static {
+    /// Writes the observation into `out` (`out.len()` is the space's flat dimension).
+    fn write_flat(&self, out: &mut [f32]);
+}
+
+impl<const N: usize> Observation for [f32; N] {
+    fn write_flat(&self, out: &mut [f32]) {
+        out.copy_from_slice(self);
+    }
+}
+
+/// Discrete observations are written as their index.
+impl Observation for usize {
+    fn write_flat(&self, out: &mut [f32]) {
+        out[0] = *self as f32;
+    }
+}
+
+/// A borrowed action of any kind, as dynamically typed code passes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ActionRef<'a> {
+    Discrete(usize),
+    /// Continuous actions are `f32`, the dtype of Gymnasium's `Box` action spaces.
+    Continuous(&'a [f32]),
+    MultiDiscrete(&'a [usize]),
+}
+
+/// An action type: it can be decoded from an [`ActionRef`] and sampled from a space.
+pub trait Action: Clone + Debug + Send + 'static {
+    /// Decodes and checks the shape; bounds are the environment's business (it clips or rejects).
+    fn from_ref(action: ActionRef<'_>) -> Result<Self>;
+    /// A random action from `space`.
+    fn sample(space: &Space, rng: &mut EnvRng) -> Self;
+}
+
+impl Action for usize {
+    fn from_ref(action: ActionRef<'_>) -> Result<Self> {
+        match action {
+            ActionRef::Discrete(a) => Ok(a),
+            other => Err(EnvError::InvalidAction(format!("expected a discrete action, got {other:?}"))),
+        }
+    }
+    fn sample(space: &Space, rng: &mut EnvRng) -> Self {
+        match space {
+            Space::Discrete(d) => d.sample(rng),
+            _ => 0,
+        }
+    }
+}
+
+impl<const N: usize> Action for [f32; N] {
+    fn from_ref(action: ActionRef<'_>) -> Result<Self> {
+        match action {
+            ActionRef::Continuous(a) => a
+                .try_into()
+                .map_err(|_| EnvError::InvalidAction(format!("expected {N} continuous values, got {}", a.len()))),
+            other => Err(EnvError::InvalidAction(format!("expected a continuous action, got {other:?}"))),
+        }
+    }
+    fn sample(space: &Space, rng: &mut EnvRng) -> Self {
+        let mut a = [0.0; N];
+        if let Space::Box(b) = space {
+            b.sample_into(rng, &mut a);
+        }
+        a
+    }
+}
+
+/// Checks a discrete action against `n` actions.
+pub fn check_discrete(a: usize, n: usize) -> Result<()> {
+    if a < n {
+        Ok(())
+    } else {
+        Err(EnvError::InvalidAction(format!("discrete action {a} is not in Discrete({n})")))
+    }
+}
+
+/// Checks that every component of a continuous action is finite (NaN/inf cannot be clipped sensibly).
+pub fn check_finite(a: &[f32]) -> Result<()> {
+    match a.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(EnvError::InvalidAction(format!("continuous action component {i} is {}", a[i]))),
+    }
+}
+
+/// The typed environment contract. See the module docs.
+pub trait Env: Send {
+    type Obs: Observation;
+    type Act: Action;
+    /// The physical-parameter struct, readable and writable by field and by name.
+    type Params: PhysicalParams;
+
+    fn observation_space(&self) -> &Space;
+    fn action_space(&self) -> &Space;
+    /// Starts an episode. `Some(seed)` reseeds the environment's RNG (same seed → same episode).
+    fn reset(&mut self, seed: Option<u64>) -> Result<Reset<Self::Obs>>;
+    /// Advances one step.
+    fn step(&mut self, action: &Self::Act) -> Result<Step<Self::Obs>>;
+
+    fn params(&self) -> &Self::Params;
+    /// Changed parameters take effect from the next step (or reset, for toy-text tables).
+    fn params_mut(&mut self) -> &mut Self::Params;
+    /// Re-derives whatever depends on the parameters; called after a by-name change. No-op by default.
+    fn params_changed(&mut self) {}
+
+    /// The full physical state (Gymnasium's `env.unwrapped.state`; the state index for toy text).
+    fn state(&self) -> Vec<f64>;
+    /// Restores a state exported by [`Env::state`] and makes the episode steppable from it (the step
+    /// counter of a time limit is left alone). For a complete snapshot including RNG and wrapper
+    /// counters, clone the environment.
+    fn set_state(&mut self, state: &[f64]) -> Result<()>;
+    /// The observation of the current state, without stepping (`None` before the first reset).
+    fn observe(&self) -> Option<Self::Obs>;
+
+    /// A random action from the action space, drawn from the environment's own RNG (seeded by
+    /// `reset(Some(seed))`), so random rollouts are reproducible from the reset seed.
+    fn sample_action(&mut self) -> Self::Act;
+    /// Episode length limit that this environment (or a time-limit wrapper) enforces.
+    fn max_episode_steps(&self) -> Option<u32> {
+        None
+    }
+}
+
+/// Where an episode stands; each environment keeps one to refuse misuse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Phase {
+    /// Never reset.
+    #[default]
+    Fresh,
+    Running,
+    /// Terminated or truncated; only `reset` is allowed.
+    Ended,
+}
+
+impl Phase {
+    /// Errors unless stepping is allowed.
+    #[inline]
+    pub fn check_step(self) -> Result<()> {
+        match self {
+            Phase::Running => Ok(()),
+            Phase::Fresh => Err(EnvError::StepBeforeReset),
+            Phase::Ended => Err(EnvError::EpisodeEnded),
+        }
+    }
+    /// The phase after a step with these flags.
+    #[inline]
+    pub fn after(done: bool) -> Phase {
+        if done {
+            Phase::Ended
+        } else {
+            Phase::Running
+        }
+    }
+}
+
+/// The step outcome without the observation, as buffer-based code receives it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Transition {
+    pub reward: f64,
+    pub cost: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: Info,
+}
+
+/// Object-safe view of an environment over flat `f32` observation buffers.
+///
+/// Implemented for every `Env + Clone + 'static`, and for `Box<dyn DynEnv>`.
+pub trait DynEnv: Send {
+    fn observation_space(&self) -> &Space;
+    fn action_space(&self) -> &Space;
+    /// Resets and writes the observation into `obs` (length: the observation space's flat dimension).
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<Info>;
+    /// Steps and writes the observation into `obs`.
+    fn step_into(&mut self, action: ActionRef<'_>, obs: &mut [f32]) -> Result<Transition>;
+    /// Steps with an action sampled from the action space with the environment's own RNG.
+    fn step_random_into(&mut self, obs: &mut [f32]) -> Result<Transition>;
+    fn param_specs(&self) -> &'static [crate::ParamSpec];
+    fn param(&self, name: &str) -> Result<f64>;
+    fn set_param(&mut self, name: &str, value: f64) -> Result<()>;
+    fn state(&self) -> Vec<f64>;
+    fn set_state(&mut self, state: &[f64]) -> Result<()>;
+    /// Writes the current observation; `false` before the first reset.
+    fn observe_into(&self, obs: &mut [f32]) -> bool;
+    fn max_episode_steps(&self) -> Option<u32>;
+    /// A complete copy (state, RNG, wrapper counters): what a look-ahead shield simulates on.
+    fn clone_box(&self) -> Box<dyn DynEnv>;
+}
+
+impl<E: Env + Clone + 'static> DynEnv for E {
+    fn observation_space(&self) -> &Space {
+        Env::observation_space(self)
+    }
+    fn action_space(&self) -> &Space {
+        Env::action_space(self)
+    }
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<Info> {
+        let r = self.reset(seed)?;
+        r.obs.write_flat(obs);
+        Ok(r.info)
+    }
+    #[inline]
+    fn step_into(&mut self, action: ActionRef<'_>, obs: &mut [f32]) -> Result<Transition> {
+        let a = E::Act::from_ref(action)?;
+        let s = self.step(&a)?;
+        s.obs.write_flat(obs);
+        Ok(Transition {
+            reward: s.reward,
+            cost: s.cost,
+            terminated: s.terminated,
+            truncated: s.truncated,
+            info: s.info,
+        })
+    }
+    #[inline]
+    fn step_random_into(&mut self, obs: &mut [f32]) -> Result<Transition> {
+        let a = self.sample_action();
+        let s = self.step(&a)?;
+        s.obs.write_flat(obs);
+        Ok(Transition {
+            reward: s.reward,
+            cost: s.cost,
+            terminated: s.terminated,
+            truncated: s.truncated,
+            info: s.info,
+        })
+    }
+    fn param_specs(&self) -> &'static [crate::ParamSpec] {
+        self.params().specs()
+    }
+    fn param(&self, name: &str) -> Result<f64> {
+        let p = self.params();
+        p.get(name).ok_or_else(|| p.unknown(name))
+    }
+    fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
+        self.params_mut().set(name, value)?;
+        self.params_changed();
+        Ok(())
+    }
+    fn state(&self) -> Vec<f64> {
+        Env::state(self)
+    }
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        Env::set_state(self, state)
+    }
+    fn observe_into(&self, obs: &mut [f32]) -> bool {
+        match self.observe() {
+            Some(o) => {
+                o.write_flat(obs);
+                true
+            }
+            None => false,
+        }
+    }
+    fn max_episode_steps(&self) -> Option<u32> {
+        Env::max_episode_steps(self)
+    }
+    fn clone_box(&self) -> Box<dyn DynEnv> {
+        Box::new(self.clone())
+    }
+}
+
+impl DynEnv for Box<dyn DynEnv> {
+    fn observation_space(&self) -> &Space {
+        (**self).observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        (**self).action_space()
+    }
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<Info> {
+        (**self).reset_into(seed, obs)
+    }
+    fn step_into(&mut self, action: ActionRef<'_>, obs: &mut [f32]) -> Result<Transition> {
+        (**self).step_into(action, obs)
+    }
+    fn step_random_into(&mut self, obs: &mut [f32]) -> Result<Transition> {
+        (**self).step_random_into(obs)
+    }
+    fn param_specs(&self) -> &'static [crate::ParamSpec] {
+        (**self).param_specs()
+    }
+    fn param(&self, name: &str) -> Result<f64> {
+        (**self).param(name)
+    }
+    fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
+        (**self).set_param(name, value)
+    }
+    fn state(&self) -> Vec<f64> {
+        (**self).state()
+    }
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        (**self).set_state(state)
+    }
+    fn observe_into(&self, obs: &mut [f32]) -> bool {
+        (**self).observe_into(obs)
+    }
+    fn max_episode_steps(&self) -> Option<u32> {
+        (**self).max_episode_steps()
+    }
+    fn clone_box(&self) -> Box<dyn DynEnv> {
+        (**self).clone_box()
+    }
+}

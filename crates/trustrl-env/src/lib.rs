@@ -1,0 +1,69 @@
+//! # trustrl-env
+//!
+//! Environments for trustrl, with no neural-network dependency: the environment contract, spaces,
+//! Gymnasium-exact environments, wrappers and vector environments.
+//!
+//! Principal types and how they connect:
+//! - [`Env`]: the typed contract (`reset` → [`Reset`], `step` → [`Step`] with reward **and cost**,
+//!   `terminated` and `truncated` kept apart, typed [`Info`]); misuse returns an [`EnvError`].
+//!   Every environment exposes its physics as a [`PhysicalParams`] struct (readable and writable by
+//!   name) and can export and restore its state.
+//! - [`Space`]: [`Discrete`], [`BoxSpace`], [`MultiDiscrete`]; sampled with an explicitly passed
+//!   [`EnvRng`].
+//! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments.
+//! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
+//!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
+//! - [`DynEnv`]: the object-safe view over flat `f32` buffers; [`make`] returns one by Gymnasium ID.
+//! - [`vector::VecEnv`]: N copies stepped as a batch into contiguous buffers, with an explicit
+//!   autoreset mode and optional worker threads.
+//! - [`check_env`]: checks a user's environment against the contract; [`parity`] replays Gymnasium's
+//!   recorded episodes.
+//!
+//! Data flows one way: environment → wrappers → (collector / learner, in the learning crates).
+//!
+//! ```
+//! use trustrl_env::{classic::CartPole, wrappers::TimeLimit, Env};
+//!
+//! let mut env = TimeLimit::new(CartPole::new(), 500);
+//! let mut obs = env.reset(Some(42))?.obs;
+//! let mut ret = 0.0;
+//! loop {
+//!     let action = if obs[2] > 0.0 { 1 } else { 0 }; // push toward the side the pole leans to
+//!     let step = env.step(&action)?;
+//!     ret += step.reward;
+//!     obs = step.obs;
+//!     if step.terminated || step.truncated {
+//!         break;
+//!     }
+//! }
+//! assert!(ret >= 1.0);
+//! env.params_mut().length = 0.7; // change the physics by field…
+//! trustrl_env::DynEnv::set_param(&mut env, "gravity", 9.81)?; // …or by name
+//! # Ok::<(), trustrl_env::EnvError>(())
+//! ```
+
+pub mod check;
+pub mod classic;
+mod env;
+mod error;
+pub mod params;
+pub mod parity;
+mod registry;
+mod space;
+pub mod toy_text;
+pub mod vector;
+pub mod wrappers;
+
+pub use check::{check_env, CheckReport};
+pub use env::{
+    check_discrete, check_finite, Action, ActionRef, DynEnv, Env, EpisodeSummary, Info, Observation, Phase, Reset,
+    Step, Transition,
+};
+pub use error::{EnvError, Result};
+pub use params::{ParamSpec, PhysicalParams};
+pub use registry::{make, make_with, registry, spec, EnvSpec, Kwargs};
+pub use space::{BoxSpace, Discrete, MultiDiscrete, Space};
+
+/// The RNG every environment owns and every random choice takes explicitly: PCG-64 (MCG variant),
+/// small, fast and reproducible across platforms for a given seed.
+pub type EnvRng = rand_pcg::Pcg64Mcg;

@@ -1,0 +1,163 @@
+//! The registry: Gymnasium IDs → environments with Gymnasium's default time limits.
+
+use crate::classic::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
+use crate::toy_text::{CliffWalking, FrozenLake, Tabular, TaxiModel};
+use crate::wrappers::TimeLimit;
+use crate::{DynEnv, Env, EnvError, Result};
+use serde_json::{Map, Value};
+
+/// Constructor options, as Gymnasium's `make(id, **kwargs)`: structural options (`is_slippery`,
+/// `is_rainy`, `map_name`) and, by name, any physical parameter (e.g. `{"g": 9.81}` for Pendulum).
+pub type Kwargs = Map<String, Value>;
+
+/// One registered environment.
+#[derive(Debug, Clone, Copy)]
+pub struct EnvSpec {
+    /// Gymnasium's ID, e.g. `CartPole-v1`.
+    pub id: &'static str,
+    /// Default `TimeLimit` that [`make`] applies (`None`: no limit, as Gymnasium's CliffWalking-v1).
+    pub max_episode_steps: Option<u32>,
+    /// Return at which the task counts as solved (Gymnasium's `reward_threshold`).
+    pub reward_threshold: Option<f64>,
+    /// One line.
+    pub description: &'static str,
+    /// The structural constructor options this environment accepts.
+    pub options: &'static [&'static str],
+    build: fn(&mut Kwargs) -> Result<Box<dyn DynEnv>>,
+}
+
+impl EnvSpec {
+    /// Builds the environment with options, applying the default time limit.
+    pub fn make_with(&self, kwargs: &Kwargs) -> Result<Box<dyn DynEnv>> {
+        let mut rest = kwargs.clone();
+        let mut env = (self.build)(&mut rest)?;
+        for (key, value) in rest {
+            let v = value.as_f64().ok_or_else(|| {
+                EnvError::InvalidConfig(format!("option `{key}` of {} must be a number, got {value}", self.id))
+            })?;
+            env.set_param(&key, v).map_err(|e| match e {
+                EnvError::UnknownParam { known, .. } => EnvError::InvalidConfig(format!(
+                    "unknown option `{key}` for {}; options: {}; parameters: {known}",
+                    self.id,
+                    if self.options.is_empty() { "(none)".to_string() } else { self.options.join(", ") }
+                )),
+                other => other,
+            })?;
+        }
+        Ok(env)
+    }
+}
+
+fn limited<E: Env + Clone + 'static>(env: E, limit: Option<u32>) -> Box<dyn DynEnv> {
+    match limit {
+        Some(n) => Box::new(TimeLimit::new(env, n)),
+        None => Box::new(env),
+    }
+}
+
+fn take_bool(kw: &mut Kwargs, key: &str, default: bool) -> Result<bool> {
+    match kw.remove(key) {
+        None => Ok(default),
+        Some(Value::Bool(b)) => Ok(b),
+        Some(v) => Err(EnvError::InvalidConfig(format!("option `{key}` must be true or false, got {v}"))),
+    }
+}
+
+macro_rules! spec {
+    ($id:literal, $limit:expr, $thr:expr, $desc:literal, [$($opt:literal),*], $build:expr) => {
+        EnvSpec { id: $id, max_episode_steps: $limit, reward_threshold: $thr, description: $desc, options: &[$($opt),*], build: $build }
+    };
+}
+
+static REGISTRY: &[EnvSpec] = &[
+    spec!("CartPole-v1", Some(500), Some(475.0), "balance a pole on a cart (discrete push)", [], |_| {
+        Ok(limited(CartPole::new(), Some(500)))
+    }),
+    spec!("Pendulum-v1", Some(200), None, "swing up a pendulum with bounded torque", [], |_| {
+        Ok(limited(Pendulum::new(), Some(200)))
+    }),
+    spec!("MountainCar-v0", Some(200), Some(-110.0), "drive an under-powered car up a hill (discrete)", [], |_| {
+        Ok(limited(MountainCar::new(), Some(200)))
+    }),
+    spec!("MountainCarContinuous-v0", Some(999), Some(90.0), "mountain car with a continuous engine force", [], |_| {
+        Ok(limited(MountainCarContinuous::new(), Some(999)))
+    }),
+    spec!("Acrobot-v1", Some(500), Some(-100.0), "swing a two-link pendulum's tip above a line", [], |_| {
+        Ok(limited(Acrobot::new(), Some(500)))
+    }),
+    spec!("CliffWalking-v1", None, None, "walk along a cliff to the goal (Sutton & Barto 6.6)", [], |_| {
+        Ok(limited(CliffWalking::new(), None))
+    }),
+    spec!(
+        "FrozenLake-v1",
+        Some(100),
+        Some(0.70),
+        "cross a 4x4 frozen lake without falling in",
+        ["is_slippery", "map_name"],
+        |kw| { frozen_lake(kw, "4x4", 100) }
+    ),
+    spec!(
+        "FrozenLake8x8-v1",
+        Some(200),
+        Some(0.85),
+        "cross an 8x8 frozen lake without falling in",
+        ["is_slippery", "map_name"],
+        |kw| { frozen_lake(kw, "8x8", 200) }
+    ),
+    spec!("Taxi-v4", Some(200), Some(8.0), "pick up and drop off a passenger", ["is_rainy"], |kw| {
+        let is_rainy = take_bool(kw, "is_rainy", false)?;
+        Ok(limited(Tabular::from_model(TaxiModel { is_rainy }), Some(200)))
+    }),
+];
+
+fn frozen_lake(kw: &mut Kwargs, default_map: &str, limit: u32) -> Result<Box<dyn DynEnv>> {
+    let slippery = take_bool(kw, "is_slippery", true)?;
+    let map = match kw.remove("map_name") {
+        None => default_map.to_string(),
+        Some(Value::String(s)) => s,
+        Some(v) => {
+            return Err(EnvError::InvalidConfig(format!("option `map_name` must be \"4x4\" or \"8x8\", got {v}")))
+        }
+    };
+    let env = match map.as_str() {
+        "4x4" => FrozenLake::new_4x4(slippery),
+        "8x8" => FrozenLake::new_8x8(slippery),
+        other => {
+            return Err(EnvError::InvalidConfig(format!(
+                "option `map_name` must be \"4x4\" or \"8x8\", got \"{other}\""
+            )))
+        }
+    };
+    Ok(limited(env, Some(limit)))
+}
+
+/// All registered environments, in a fixed order.
+pub fn registry() -> &'static [EnvSpec] {
+    REGISTRY
+}
+
+/// Looks up an ID.
+pub fn spec(id: &str) -> Result<&'static EnvSpec> {
+    REGISTRY.iter().find(|s| s.id == id).ok_or_else(|| EnvError::UnknownEnv {
+        id: id.to_string(),
+        known: REGISTRY.iter().map(|s| s.id).collect::<Vec<_>>().join(", "),
+    })
+}
+
+/// Builds a registered environment by Gymnasium ID with its default time limit
+/// (Gymnasium's `gymnasium.make(id)`).
+///
+/// ```
+/// let env = trustrl_env::make("CartPole-v1")?;
+/// assert_eq!(env.max_episode_steps(), Some(500));
+/// assert_eq!(env.action_space().to_string(), "Discrete(2)");
+/// # Ok::<(), trustrl_env::EnvError>(())
+/// ```
+pub fn make(id: &str) -> Result<Box<dyn DynEnv>> {
+    spec(id)?.make_with(&Kwargs::new())
+}
+
+/// [`make`] with constructor options.
+pub fn make_with(id: &str, kwargs: &Kwargs) -> Result<Box<dyn DynEnv>> {
+    spec(id)?.make_with(kwargs)
+}

@@ -1,0 +1,123 @@
+//! Wrappers: environments that own another environment and change part of its behaviour.
+//!
+//! Implement [`Wrapper`] and override only the hooks you change; every method you leave alone
+//! forwards to the inner environment, and the blanket `impl<W: Wrapper> Env for W` makes your type an
+//! [`Env`] (so it composes with every other wrapper and with vector environments).
+//!
+//! ```
+//! use trustrl_env::{classic::CartPole, wrappers::Wrapper, Env, Result, Step};
+//!
+//! /// Adds a cost of 1 whenever the cart is right of the centre.
+//! #[derive(Clone)]
+//! struct RightSideCost(CartPole);
+//!
+//! impl Wrapper for RightSideCost {
+//!     type Inner = CartPole;
+//!     fn inner(&self) -> &CartPole { &self.0 }
+//!     fn inner_mut(&mut self) -> &mut CartPole { &mut self.0 }
+//!     fn on_step(&mut self, action: &usize) -> Result<Step<[f32; 4]>> {
+//!         let mut step = self.0.step(action)?;
+//!         step.cost += if step.obs[0] > 0.0 { 1.0 } else { 0.0 };
+//!         Ok(step)
+//!     }
+//! }
+//!
+//! let mut env = RightSideCost(CartPole::new());
+//! env.reset(Some(0))?;
+//! let step = env.step(&1)?;
+//! assert!(step.cost == 0.0 || step.cost == 1.0);
+//! # Ok::<(), trustrl_env::EnvError>(())
+//! ```
+
+mod action;
+mod episode_stats;
+mod normalize;
+mod time_limit;
+
+pub use action::{ClipAction, RescaleAction};
+pub use episode_stats::EpisodeStats;
+pub use normalize::{NormalizeObservation, NormalizeReward, ObsNormStats, RunningMeanStd};
+pub use time_limit::TimeLimit;
+
+use crate::{Env, Reset, Result, Space, Step};
+
+/// Observation type of a wrapper's inner environment.
+pub type ObsOf<W> = <<W as Wrapper>::Inner as Env>::Obs;
+/// Action type of a wrapper's inner environment.
+pub type ActOf<W> = <<W as Wrapper>::Inner as Env>::Act;
+
+/// A wrapper around an inner [`Env`], with forwarding defaults for every hook.
+pub trait Wrapper: Send {
+    type Inner: Env;
+    fn inner(&self) -> &Self::Inner;
+    fn inner_mut(&mut self) -> &mut Self::Inner;
+
+    fn on_reset(&mut self, seed: Option<u64>) -> Result<Reset<ObsOf<Self>>> {
+        self.inner_mut().reset(seed)
+    }
+    fn on_step(&mut self, action: &ActOf<Self>) -> Result<Step<ObsOf<Self>>> {
+        self.inner_mut().step(action)
+    }
+    fn wrapped_observation_space(&self) -> &Space {
+        self.inner().observation_space()
+    }
+    fn wrapped_action_space(&self) -> &Space {
+        self.inner().action_space()
+    }
+    fn on_set_state(&mut self, state: &[f64]) -> Result<()> {
+        self.inner_mut().set_state(state)
+    }
+    fn wrapped_observe(&self) -> Option<ObsOf<Self>> {
+        self.inner().observe()
+    }
+    fn wrapped_max_episode_steps(&self) -> Option<u32> {
+        self.inner().max_episode_steps()
+    }
+    fn wrapped_sample_action(&mut self) -> ActOf<Self> {
+        self.inner_mut().sample_action()
+    }
+}
+
+impl<W: Wrapper> Env for W {
+    type Obs = ObsOf<W>;
+    type Act = ActOf<W>;
+    type Params = <W::Inner as Env>::Params;
+
+    fn observation_space(&self) -> &Space {
+        self.wrapped_observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.wrapped_action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<Reset<Self::Obs>> {
+        self.on_reset(seed)
+    }
+    #[inline]
+    fn step(&mut self, action: &Self::Act) -> Result<Step<Self::Obs>> {
+        self.on_step(action)
+    }
+    fn params(&self) -> &Self::Params {
+        self.inner().params()
+    }
+    fn params_mut(&mut self) -> &mut Self::Params {
+        self.inner_mut().params_mut()
+    }
+    fn params_changed(&mut self) {
+        self.inner_mut().params_changed()
+    }
+    fn state(&self) -> Vec<f64> {
+        self.inner().state()
+    }
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        self.on_set_state(state)
+    }
+    fn observe(&self) -> Option<Self::Obs> {
+        self.wrapped_observe()
+    }
+    fn sample_action(&mut self) -> Self::Act {
+        self.wrapped_sample_action()
+    }
+    fn max_episode_steps(&self) -> Option<u32> {
+        self.wrapped_max_episode_steps()
+    }
+}
