@@ -3,7 +3,7 @@
 //! `Env` is typed: each environment names its observation and action types (`[f32; 4]` and `usize` for
 //! CartPole), so stepping a concrete environment costs no allocation and no dispatch. `DynEnv` is the
 //! object-safe view over flat `f32` buffers that the registry ([`crate::make`]), vector environments
-//! and the CLI use; every `Env + Clone` is a `DynEnv`.
+//! and the CLI use; [`Dyn`] adapts any `Env + Clone` to it (`Box::new(Dyn(env))`, or [`boxed`]).
 //!
 //! Contract (Gymnasium 1.x, typed):
 //! - `reset(seed)` starts an episode; `Some(seed)` reseeds the environment's own RNG, `None` continues it.
@@ -172,8 +172,20 @@ pub trait Env: Send {
     fn params(&self) -> &Self::Params;
     /// Changed parameters take effect from the next step (or reset, for toy-text tables).
     fn params_mut(&mut self) -> &mut Self::Params;
-    /// Re-derives whatever depends on the parameters; called after a by-name change. No-op by default.
+    /// Re-derives whatever depends on the parameters (toy-text tables, spaces); call it after changing
+    /// fields of [`Env::params_mut`] directly. [`Env::set_param`] calls it for you. No-op by default.
     fn params_changed(&mut self) {}
+    /// Reads a physical parameter by name.
+    fn param(&self, name: &str) -> Result<f64> {
+        let p = self.params();
+        p.get(name).ok_or_else(|| p.unknown(name))
+    }
+    /// Sets a physical parameter by name, with range checks, and re-derives what depends on it.
+    fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
+        self.params_mut().set(name, value)?;
+        self.params_changed();
+        Ok(())
+    }
 
     /// The full physical state (Gymnasium's `env.unwrapped.state`; the state index for toy text).
     fn state(&self) -> Vec<f64>;
@@ -237,7 +249,7 @@ pub struct Transition {
 
 /// Object-safe view of an environment over flat `f32` observation buffers.
 ///
-/// Implemented for every `Env + Clone + 'static`, and for `Box<dyn DynEnv>`.
+/// Implemented by [`Dyn`] for every `Env + Clone + 'static`, and by `Box<dyn DynEnv>`.
 pub trait DynEnv: Send {
     fn observation_space(&self) -> &Space;
     fn action_space(&self) -> &Space;
@@ -259,22 +271,32 @@ pub trait DynEnv: Send {
     fn clone_box(&self) -> Box<dyn DynEnv>;
 }
 
-impl<E: Env + Clone + 'static> DynEnv for E {
+/// Adapts a typed [`Env`] to the object-safe [`DynEnv`] (a newtype, so that the two traits' methods
+/// never compete on one type).
+#[derive(Debug, Clone)]
+pub struct Dyn<E>(pub E);
+
+/// `Box::new(Dyn(env))`.
+pub fn boxed<E: Env + Clone + 'static>(env: E) -> Box<dyn DynEnv> {
+    Box::new(Dyn(env))
+}
+
+impl<E: Env + Clone + 'static> DynEnv for Dyn<E> {
     fn observation_space(&self) -> &Space {
-        Env::observation_space(self)
+        self.0.observation_space()
     }
     fn action_space(&self) -> &Space {
-        Env::action_space(self)
+        self.0.action_space()
     }
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<Info> {
-        let r = self.reset(seed)?;
+        let r = self.0.reset(seed)?;
         r.obs.write_flat(obs);
         Ok(r.info)
     }
     #[inline]
     fn step_into(&mut self, action: ActionRef<'_>, obs: &mut [f32]) -> Result<Transition> {
         let a = E::Act::from_ref(action)?;
-        let s = self.step(&a)?;
+        let s = self.0.step(&a)?;
         s.obs.write_flat(obs);
         Ok(Transition {
             reward: s.reward,
@@ -286,8 +308,8 @@ impl<E: Env + Clone + 'static> DynEnv for E {
     }
     #[inline]
     fn step_random_into(&mut self, obs: &mut [f32]) -> Result<Transition> {
-        let a = self.sample_action();
-        let s = self.step(&a)?;
+        let a = self.0.sample_action();
+        let s = self.0.step(&a)?;
         s.obs.write_flat(obs);
         Ok(Transition {
             reward: s.reward,
@@ -298,25 +320,22 @@ impl<E: Env + Clone + 'static> DynEnv for E {
         })
     }
     fn param_specs(&self) -> &'static [crate::ParamSpec] {
-        self.params().specs()
+        self.0.params().specs()
     }
     fn param(&self, name: &str) -> Result<f64> {
-        let p = self.params();
-        p.get(name).ok_or_else(|| p.unknown(name))
+        self.0.param(name)
     }
     fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
-        self.params_mut().set(name, value)?;
-        self.params_changed();
-        Ok(())
+        self.0.set_param(name, value)
     }
     fn state(&self) -> Vec<f64> {
-        Env::state(self)
+        self.0.state()
     }
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        Env::set_state(self, state)
+        self.0.set_state(state)
     }
     fn observe_into(&self, obs: &mut [f32]) -> bool {
-        match self.observe() {
+        match self.0.observe() {
             Some(o) => {
                 o.write_flat(obs);
                 true
@@ -325,7 +344,7 @@ impl<E: Env + Clone + 'static> DynEnv for E {
         }
     }
     fn max_episode_steps(&self) -> Option<u32> {
-        Env::max_episode_steps(self)
+        self.0.max_episode_steps()
     }
     fn clone_box(&self) -> Box<dyn DynEnv> {
         Box::new(self.clone())

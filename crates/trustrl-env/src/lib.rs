@@ -13,7 +13,8 @@
 //! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments.
 //! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
 //!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
-//! - [`DynEnv`]: the object-safe view over flat `f32` buffers; [`make`] returns one by Gymnasium ID.
+//! - [`DynEnv`]: the object-safe view over flat `f32` buffers ([`Dyn`] adapts any `Env`); [`make`]
+//!   returns one by Gymnasium ID.
 //! - [`vector::VecEnv`]: N copies stepped as a batch into contiguous buffers, with an explicit
 //!   autoreset mode and optional worker threads.
 //! - [`check_env`]: checks a user's environment against the contract; [`parity`] replays Gymnasium's
@@ -38,7 +39,7 @@
 //! }
 //! assert!(ret >= 1.0);
 //! env.params_mut().length = 0.7; // change the physics by field…
-//! trustrl_env::DynEnv::set_param(&mut env, "gravity", 9.81)?; // …or by name
+//! env.set_param("gravity", 9.81)?; // …or by name
 //! # Ok::<(), trustrl_env::EnvError>(())
 //! ```
 
@@ -56,8 +57,8 @@ pub mod wrappers;
 
 pub use check::{check_env, CheckReport};
 pub use env::{
-    check_discrete, check_finite, Action, ActionRef, DynEnv, Env, EpisodeSummary, Info, Observation, Phase, Reset,
-    Step, Transition,
+    boxed, check_discrete, check_finite, Action, ActionRef, Dyn, DynEnv, Env, EpisodeSummary, Info, Observation, Phase,
+    Reset, Step, Transition,
 };
 pub use error::{EnvError, Result};
 pub use params::{ParamSpec, PhysicalParams};

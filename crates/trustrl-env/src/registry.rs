@@ -3,7 +3,7 @@
 use crate::classic::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
 use crate::toy_text::{CliffWalking, FrozenLake, Tabular, TaxiModel};
 use crate::wrappers::TimeLimit;
-use crate::{DynEnv, Env, EnvError, Result};
+use crate::{boxed, DynEnv, Env, EnvError, Result};
 use serde_json::{Map, Value};
 
 /// Constructor options, as Gymnasium's `make(id, **kwargs)`: structural options (`is_slippery`,
@@ -32,17 +32,17 @@ impl EnvSpec {
         let mut rest = kwargs.clone();
         let mut env = (self.build)(&mut rest)?;
         for (key, value) in rest {
+            if let Err(EnvError::UnknownParam { known, .. }) = env.param(&key) {
+                let options = if self.options.is_empty() { "(none)".to_string() } else { self.options.join(", ") };
+                return Err(EnvError::InvalidConfig(format!(
+                    "unknown option `{key}` for {}; options: {options}; parameters: {known}",
+                    self.id
+                )));
+            }
             let v = value.as_f64().ok_or_else(|| {
-                EnvError::InvalidConfig(format!("option `{key}` of {} must be a number, got {value}", self.id))
+                EnvError::InvalidConfig(format!("parameter `{key}` of {} must be a number, got {value}", self.id))
             })?;
-            env.set_param(&key, v).map_err(|e| match e {
-                EnvError::UnknownParam { known, .. } => EnvError::InvalidConfig(format!(
-                    "unknown option `{key}` for {}; options: {}; parameters: {known}",
-                    self.id,
-                    if self.options.is_empty() { "(none)".to_string() } else { self.options.join(", ") }
-                )),
-                other => other,
-            })?;
+            env.set_param(&key, v)?;
         }
         Ok(env)
     }
@@ -50,8 +50,8 @@ impl EnvSpec {
 
 fn limited<E: Env + Clone + 'static>(env: E, limit: Option<u32>) -> Box<dyn DynEnv> {
     match limit {
-        Some(n) => Box::new(TimeLimit::new(env, n)),
-        None => Box::new(env),
+        Some(n) => boxed(TimeLimit::new(env, n)),
+        None => boxed(env),
     }
 }
 

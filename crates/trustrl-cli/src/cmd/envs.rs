@@ -1,0 +1,42 @@
+use std::process::ExitCode;
+use trustrl_env::registry;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Print one JSON array instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let mut rows = Vec::new();
+    for spec in registry() {
+        let env = spec.make_with(&Default::default())?;
+        let params: Vec<(&str, f64)> =
+            env.param_specs().iter().map(|p| (p.name, env.param(p.name).unwrap_or(f64::NAN))).collect();
+        if args.json {
+            rows.push(serde_json::json!({
+                "id": spec.id,
+                "description": spec.description,
+                "observation_space": env.observation_space().to_string(),
+                "action_space": env.action_space().to_string(),
+                "max_episode_steps": spec.max_episode_steps,
+                "reward_threshold": spec.reward_threshold,
+                "options": spec.options,
+                "params": params.iter().map(|(n, v)| serde_json::json!({"name": n, "value": v})).collect::<Vec<_>>(),
+            }));
+        } else {
+            let limit = spec.max_episode_steps.map_or("none".to_string(), |n| n.to_string());
+            println!("{}  — {}", spec.id, spec.description);
+            println!("    observation: {}", env.observation_space());
+            println!("    action:      {}", env.action_space());
+            println!("    time limit:  {limit}");
+            let p: Vec<String> = params.iter().map(|(n, v)| format!("{n}={v}")).collect();
+            println!("    parameters:  {}", if p.is_empty() { "(none)".to_string() } else { p.join(", ") });
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::Value::Array(rows));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,140 @@
+//! Vector environments: autoreset rules, seeding, final observations, threads, errors.
+
+use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
+use trustrl_env::{make, ActionRef, DynEnv, EnvError};
+
+fn single(id: &str, seed: u64) -> (Box<dyn DynEnv>, Vec<f32>) {
+    let mut env = make(id).unwrap();
+    let mut obs = vec![0.0; env.observation_space().flat_dim()];
+    env.reset_into(Some(seed), &mut obs).unwrap();
+    (env, obs)
+}
+
+#[test]
+fn copy_i_is_seeded_with_seed_plus_i() {
+    let mut v = VecEnv::make("CartPole-v1", 4, VecConfig::default()).unwrap();
+    v.reset(Some(10)).unwrap();
+    for i in 0..4 {
+        assert_eq!(&v.obs()[i * 4..(i + 1) * 4], &single("CartPole-v1", 10 + i as u64).1[..]);
+    }
+}
+
+/// Always-right actions topple CartPoles; compare each copy against a single env stepped alike.
+fn check_autoreset(mode: Autoreset) {
+    let n = 3;
+    let mut v = VecEnv::make("CartPole-v1", n, VecConfig { autoreset: mode, threads: 1 }).unwrap();
+    v.reset(Some(0)).unwrap();
+    let mut refs: Vec<_> = (0..n).map(|i| single("CartPole-v1", i as u64)).collect();
+    let mut pending = vec![false; n];
+    let mut saw_end = false;
+    for _ in 0..200 {
+        v.step(VecActions::Discrete(&[1; 3])).unwrap();
+        for (i, (env, obs)) in refs.iter_mut().enumerate() {
+            let row = &v.obs()[i * 4..(i + 1) * 4];
+            if pending[i] {
+                // NextStep: this call reset copy i instead of stepping it.
+                env.reset_into(None, obs).unwrap();
+                assert!(v.autoreset()[i]);
+                assert_eq!((v.rewards()[i], v.terminated()[i], v.truncated()[i]), (0.0, false, false));
+                assert_eq!(row, &obs[..]);
+                pending[i] = false;
+                continue;
+            }
+            assert!(!v.autoreset()[i]);
+            let t = env.step_into(ActionRef::Discrete(1), obs).unwrap();
+            assert_eq!((v.rewards()[i], v.terminated()[i], v.truncated()[i]), (t.reward, t.terminated, t.truncated));
+            if t.terminated || t.truncated {
+                saw_end = true;
+                match mode {
+                    Autoreset::NextStep => {
+                        assert_eq!(row, &obs[..], "the ending step returns the true final observation");
+                        assert!(v.final_obs(i).is_none());
+                        pending[i] = true;
+                    }
+                    Autoreset::SameStep => {
+                        assert_eq!(v.final_obs(i).unwrap(), &obs[..], "final observation kept aside");
+                        env.reset_into(None, obs).unwrap();
+                        assert_eq!(row, &obs[..], "obs() already holds the reset observation");
+                    }
+                }
+            } else {
+                assert_eq!(row, &obs[..]);
+                assert!(v.final_obs(i).is_none());
+            }
+        }
+    }
+    assert!(saw_end);
+}
+
+#[test]
+fn next_step_autoreset_follows_gymnasium() {
+    check_autoreset(Autoreset::NextStep);
+}
+
+#[test]
+fn same_step_autoreset_keeps_the_final_observation() {
+    check_autoreset(Autoreset::SameStep);
+}
+
+#[test]
+fn truncation_is_reported_apart_from_termination_with_its_final_obs() {
+    let mut v = VecEnv::make("Pendulum-v1", 2, VecConfig { autoreset: Autoreset::SameStep, threads: 2 }).unwrap();
+    v.reset(Some(0)).unwrap();
+    for t in 1..=200 {
+        v.step(VecActions::Continuous(&[0.5, -0.5])).unwrap();
+        assert_eq!(v.truncated(), &[t == 200, t == 200]);
+        assert_eq!(v.terminated(), &[false, false]);
+        assert_eq!(v.final_obs(1).is_some(), t == 200);
+    }
+}
+
+fn trace(threads: usize, mode: Autoreset, id: &str) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
+    let mut v = VecEnv::make(id, 7, VecConfig { autoreset: mode, threads }).unwrap();
+    assert_eq!(v.threads(), threads.min(7));
+    v.reset(Some(42)).unwrap();
+    (0..600)
+        .map(|_| {
+            v.step(VecActions::Random).unwrap();
+            (v.obs().to_vec(), v.rewards().to_vec(), v.terminated().to_vec(), v.truncated().to_vec())
+        })
+        .collect()
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_threads() {
+    for mode in [Autoreset::NextStep, Autoreset::SameStep] {
+        for id in ["CartPole-v1", "Pendulum-v1", "FrozenLake-v1"] {
+            let one = trace(1, mode, id);
+            assert_eq!(one, trace(2, mode, id), "{id} {mode:?}");
+            assert_eq!(one, trace(3, mode, id), "{id} {mode:?}");
+            assert_eq!(one, trace(1, mode, id), "{id} {mode:?}: same seed, same result");
+        }
+    }
+}
+
+#[test]
+fn misuse_is_an_error() {
+    let mut v = VecEnv::make("CartPole-v1", 2, VecConfig { threads: 2, ..Default::default() }).unwrap();
+    assert_eq!(v.step(VecActions::Discrete(&[0, 1])), Err(EnvError::StepBeforeReset));
+    v.reset(Some(0)).unwrap();
+    assert!(matches!(v.step(VecActions::Discrete(&[0])), Err(EnvError::InvalidAction(_))));
+    assert!(matches!(v.step(VecActions::Continuous(&[0.0, 0.0])), Err(EnvError::InvalidAction(_))));
+    let e = v.step(VecActions::Discrete(&[0, 5])).unwrap_err();
+    assert!(matches!(e, EnvError::InVector { index: 1, .. }), "{e:?}");
+    assert!(VecEnv::make("CartPole-v1", 0, VecConfig::default()).is_err());
+    assert!(VecEnv::make("CartPole-v1", 2, VecConfig { threads: 0, ..Default::default() }).is_err());
+    let mixed = vec![make("CartPole-v1").unwrap(), make("Acrobot-v1").unwrap()];
+    assert!(VecEnv::new(mixed, VecConfig::default()).is_err());
+}
+
+#[test]
+fn copies_are_reachable_for_parameter_changes() {
+    let mut v = VecEnv::make("CartPole-v1", 4, VecConfig { threads: 2, ..Default::default() }).unwrap();
+    for i in 0..4 {
+        v.with_env_mut(i, |e| e.set_param("length", 0.5 + i as f64)).unwrap().unwrap();
+    }
+    for i in 0..4 {
+        assert_eq!(v.with_env_mut(i, |e| e.param("length")).unwrap().unwrap(), 0.5 + i as f64);
+    }
+    assert!(v.with_env_mut(4, |_| ()).is_err());
+}
