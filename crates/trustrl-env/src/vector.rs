@@ -15,8 +15,15 @@
 //! steps the first chunk and persistent workers the others. Workers spin briefly for the next command
 //! and then park. Each copy is stepped by exactly one thread in a fixed order, so results do not depend
 //! on the number of threads (tested).
+//!
+//! Two ways to drive it: [`VecEnv::step`] takes one batch of actions per call (the caller evaluates
+//! the policy, e.g. batched on a network); [`VecEnv::rollout`] collects a whole segment with a
+//! [`VecPolicy`] evaluated on the stepping threads. A thread hand-off costs a few hundred nanoseconds
+//! here, more than stepping a few CartPoles, so for cheap environments only `rollout` gains from
+//! threads; `step` gains when each copy's step is expensive.
 
-use crate::{ActionRef, DynEnv, EnvError, Info, Result, Space};
+use crate::{ActionRef, DynEnv, EnvError, EnvRng, EpisodeSummary, Info, Result, Space};
+use rand::SeedableRng;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -105,17 +112,200 @@ enum Cmd {
     StepDiscrete,
     StepContinuous,
     StepRandom,
+    Rollout(usize),
+}
+
+/// What one copy does on one step.
+#[derive(Clone, Copy)]
+enum Act<'a> {
+    Reset(Option<u64>),
+    Do(ActionRef<'a>),
+    Random,
+}
+
+/// A policy evaluated where the copies are stepped (on the worker threads), so that a whole rollout
+/// segment needs one synchronisation instead of one per step. See [`VecEnv::rollout`].
+pub trait VecPolicy: Sync {
+    /// Writes the action of copy `index` for observation `obs` into `action`; `rng` is that copy's
+    /// own policy RNG (seeded by [`VecEnv::reset`]), for stochastic policies.
+    fn act(&self, index: usize, obs: &[f32], rng: &mut EnvRng, action: ActionOut<'_>);
+}
+
+/// Where a [`VecPolicy`] writes its action.
+pub enum ActionOut<'a> {
+    Discrete(&'a mut usize),
+    Continuous(&'a mut [f32]),
+}
+
+/// Samples uniformly from an action space with each copy's policy RNG.
+#[derive(Debug, Clone)]
+pub struct RandomPolicy(pub Space);
+
+impl VecPolicy for RandomPolicy {
+    fn act(&self, _: usize, _: &[f32], rng: &mut EnvRng, action: ActionOut<'_>) {
+        match (&self.0, action) {
+            (Space::Discrete(d), ActionOut::Discrete(a)) => *a = d.sample(rng),
+            (Space::Box(b), ActionOut::Continuous(a)) => b.sample_into(rng, a),
+            _ => {}
+        }
+    }
+}
+
+/// Any `Fn(index, obs, rng, action) + Sync` closure is a policy.
+impl<F: Fn(usize, &[f32], &mut EnvRng, ActionOut<'_>) + Sync> VecPolicy for F {
+    fn act(&self, index: usize, obs: &[f32], rng: &mut EnvRng, action: ActionOut<'_>) {
+        self(index, obs, rng, action)
+    }
+}
+
+/// A rollout segment, time-major like CleanRL's buffers: entry `(t, i)` is at `t * num_envs + i`.
+///
+/// `obs[t, i]` is the observation copy `i`'s action `t` was chosen from; `rewards`, `costs`,
+/// `terminated`, `truncated` are what that step returned. Under [`Autoreset::NextStep`] the entries
+/// with `autoreset[t, i]` are resets, not transitions (their action was not used): skip them. After
+/// the rollout, [`VecEnv::obs`] holds the observations to bootstrap from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rollout {
+    pub steps: usize,
+    pub num_envs: usize,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub obs: Vec<f32>,
+    /// Filled for a discrete action space.
+    pub discrete_actions: Vec<usize>,
+    /// Filled for a continuous action space, `act_dim` values per entry.
+    pub continuous_actions: Vec<f32>,
+    pub rewards: Vec<f64>,
+    pub costs: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub autoreset: Vec<bool>,
+    /// Episodes finished in this segment (where an [`crate::wrappers::EpisodeStats`] wrapper reports
+    /// them), as `(t * num_envs + i, summary)`. Per-step infos are left out to keep segments compact.
+    pub episodes: Vec<(usize, EpisodeSummary)>,
+    /// Under [`Autoreset::SameStep`]: final observations of the entries that ended an episode, as
+    /// `(t * num_envs + i, observation)`.
+    pub final_obs: Vec<(usize, Vec<f32>)>,
+}
+
+impl Rollout {
+    fn resize(&mut self, steps: usize, n: usize, obs_dim: usize, act_dim: usize, discrete: bool) {
+        let m = steps * n;
+        self.steps = steps;
+        self.num_envs = n;
+        self.obs_dim = obs_dim;
+        self.act_dim = act_dim;
+        self.obs.resize(m * obs_dim, 0.0);
+        self.discrete_actions.resize(if discrete { m } else { 0 }, 0);
+        self.continuous_actions.resize(if discrete { 0 } else { m * act_dim }, 0.0);
+        self.rewards.resize(m, 0.0);
+        self.costs.resize(m, 0.0);
+        self.terminated.resize(m, false);
+        self.truncated.resize(m, false);
+        self.autoreset.resize(m, false);
+        self.episodes.clear();
+        self.final_obs.clear();
+    }
+
+    /// Copies a chunk's rollout (copies `at..at + chunk.num_envs`) into this one.
+    fn scatter(&mut self, chunk: &Rollout, at: usize) {
+        let (n, c, d, a) = (self.num_envs, chunk.num_envs, self.obs_dim, self.act_dim);
+        for t in 0..self.steps {
+            let (dst, src) = (t * n + at, t * c);
+            self.obs[dst * d..(dst + c) * d].copy_from_slice(&chunk.obs[src * d..(src + c) * d]);
+            if !self.discrete_actions.is_empty() {
+                self.discrete_actions[dst..dst + c].copy_from_slice(&chunk.discrete_actions[src..src + c]);
+            } else {
+                self.continuous_actions[dst * a..(dst + c) * a]
+                    .copy_from_slice(&chunk.continuous_actions[src * a..(src + c) * a]);
+            }
+            self.rewards[dst..dst + c].copy_from_slice(&chunk.rewards[src..src + c]);
+            self.costs[dst..dst + c].copy_from_slice(&chunk.costs[src..src + c]);
+            self.terminated[dst..dst + c].copy_from_slice(&chunk.terminated[src..src + c]);
+            self.truncated[dst..dst + c].copy_from_slice(&chunk.truncated[src..src + c]);
+            self.autoreset[dst..dst + c].copy_from_slice(&chunk.autoreset[src..src + c]);
+        }
+        let remap = |k: usize| (k / c) * n + at + k % c;
+        self.final_obs.extend(chunk.final_obs.iter().map(|(k, o)| (remap(*k), o.clone())));
+        self.episodes.extend(chunk.episodes.iter().map(|(k, e)| (remap(*k), *e)));
+    }
 }
 
 /// A contiguous range of copies and the per-copy bookkeeping.
+#[repr(align(128))]
 struct Chunk<E> {
     envs: Vec<E>,
     /// Index of the first copy in the whole vector.
     offset: usize,
     needs_reset: Vec<bool>,
+    obs_dim: usize,
+    /// Per-copy RNGs of [`VecPolicy`]s.
+    policy_rngs: Vec<EnvRng>,
+}
+
+/// Seed of a copy's policy RNG, from the copy's environment seed: a stream apart from the env's own.
+fn policy_seed(env_seed: u64) -> u64 {
+    env_seed ^ 0x9E37_79B9_7F4A_7C15
 }
 
 impl<E: DynEnv> Chunk<E> {
+    /// Resets or steps copy `j`, writing its outputs into row `j` of `out`.
+    #[inline]
+    fn step_one(&mut self, j: usize, act: Act<'_>, mode: Autoreset, out: &mut Out) -> Result<()> {
+        let d = self.obs_dim;
+        let idx = self.offset + j;
+        let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
+        let env = &mut self.envs[j];
+        let obs = &mut out.obs[j * d..(j + 1) * d];
+        out.has_final[j] = false;
+        out.autoreset[j] = false;
+        let reset = match act {
+            Act::Reset(seed) => {
+                let seed = seed.map(|s| s.wrapping_add(idx as u64));
+                if let Some(s) = seed {
+                    self.policy_rngs[j] = EnvRng::seed_from_u64(policy_seed(s));
+                }
+                out.infos[j] = env.reset_into(seed, obs).map_err(wrap)?;
+                true
+            }
+            _ if self.needs_reset[j] => {
+                out.infos[j] = env.reset_into(None, obs).map_err(wrap)?;
+                out.autoreset[j] = true;
+                true
+            }
+            _ => false,
+        };
+        if reset {
+            self.needs_reset[j] = false;
+            out.rewards[j] = 0.0;
+            out.costs[j] = 0.0;
+            out.terminated[j] = false;
+            out.truncated[j] = false;
+            return Ok(());
+        }
+        let t = match act {
+            Act::Do(a) => env.step_into(a, obs),
+            _ => env.step_random_into(obs),
+        }
+        .map_err(wrap)?;
+        out.rewards[j] = t.reward;
+        out.costs[j] = t.cost;
+        out.terminated[j] = t.terminated;
+        out.truncated[j] = t.truncated;
+        out.infos[j] = t.info;
+        if t.terminated || t.truncated {
+            match mode {
+                Autoreset::NextStep => self.needs_reset[j] = true,
+                Autoreset::SameStep => {
+                    out.final_obs[j * d..(j + 1) * d].copy_from_slice(obs);
+                    out.has_final[j] = true;
+                    env.reset_into(None, obs).map_err(wrap)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Runs `cmd` on every copy of the chunk, writing into `out` (sized for this chunk).
     fn run(
         &mut self,
@@ -126,58 +316,95 @@ impl<E: DynEnv> Chunk<E> {
         mode: Autoreset,
         out: &mut Out,
     ) -> Result<()> {
-        let d = if self.envs.is_empty() { 0 } else { out.obs.len() / self.envs.len() };
-        for (j, env) in self.envs.iter_mut().enumerate() {
-            let idx = self.offset + j;
-            let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
-            let obs = &mut out.obs[j * d..(j + 1) * d];
-            out.has_final[j] = false;
-            out.autoreset[j] = false;
-            let reset_only = match cmd {
-                Cmd::Reset(seed) => {
-                    out.infos[j] = env.reset_into(seed.map(|s| s.wrapping_add(idx as u64)), obs).map_err(wrap)?;
-                    true
-                }
-                _ if self.needs_reset[j] => {
-                    out.infos[j] = env.reset_into(None, obs).map_err(wrap)?;
-                    out.autoreset[j] = true;
-                    true
-                }
-                _ => false,
+        for j in 0..self.envs.len() {
+            let act = match cmd {
+                Cmd::Reset(seed) => Act::Reset(seed),
+                Cmd::StepDiscrete => Act::Do(ActionRef::Discrete(disc[j])),
+                Cmd::StepContinuous => Act::Do(ActionRef::Continuous(&cont[j * act_dim..(j + 1) * act_dim])),
+                Cmd::StepRandom | Cmd::Rollout(_) => Act::Random,
             };
-            if reset_only {
-                self.needs_reset[j] = false;
-                out.rewards[j] = 0.0;
-                out.costs[j] = 0.0;
-                out.terminated[j] = false;
-                out.truncated[j] = false;
-                continue;
-            }
-            let t = match cmd {
-                Cmd::StepDiscrete => env.step_into(ActionRef::Discrete(disc[j]), obs),
-                Cmd::StepContinuous => env.step_into(ActionRef::Continuous(&cont[j * act_dim..(j + 1) * act_dim]), obs),
-                _ => env.step_random_into(obs),
-            }
-            .map_err(wrap)?;
-            out.rewards[j] = t.reward;
-            out.costs[j] = t.cost;
-            out.terminated[j] = t.terminated;
-            out.truncated[j] = t.truncated;
-            out.infos[j] = t.info;
-            if t.terminated || t.truncated {
-                match mode {
-                    Autoreset::NextStep => self.needs_reset[j] = true,
-                    Autoreset::SameStep => {
-                        out.final_obs[j * d..(j + 1) * d].copy_from_slice(obs);
-                        out.has_final[j] = true;
-                        env.reset_into(None, obs).map_err(wrap)?;
+            self.step_one(j, act, mode, out)?;
+        }
+        Ok(())
+    }
+
+    /// Collects `roll.steps` steps of every copy with `policy` (roll is sized for this chunk).
+    fn rollout(&mut self, policy: &dyn VecPolicy, mode: Autoreset, out: &mut Out, roll: &mut Rollout) -> Result<()> {
+        // The same rules as `step_one`, written straight into the segment: this loop is the hot path.
+        let (c, d, a) = (self.envs.len(), self.obs_dim, roll.act_dim);
+        let discrete = !roll.discrete_actions.is_empty();
+        for t in 0..roll.steps {
+            for j in 0..c {
+                let k = t * c + j;
+                let idx = self.offset + j;
+                let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
+                let cur = &mut out.obs[j * d..(j + 1) * d];
+                roll.obs[k * d..(k + 1) * d].copy_from_slice(cur);
+                let env = &mut self.envs[j];
+                if self.needs_reset[j] {
+                    env.reset_into(None, cur).map_err(wrap)?;
+                    self.needs_reset[j] = false;
+                    roll.rewards[k] = 0.0;
+                    roll.costs[k] = 0.0;
+                    roll.terminated[k] = false;
+                    roll.truncated[k] = false;
+                    roll.autoreset[k] = true;
+                    continue;
+                }
+                let obs = &roll.obs[k * d..(k + 1) * d];
+                let rng = &mut self.policy_rngs[j];
+                let tr = if discrete {
+                    policy.act(idx, obs, rng, ActionOut::Discrete(&mut roll.discrete_actions[k]));
+                    env.step_into(ActionRef::Discrete(roll.discrete_actions[k]), cur)
+                } else {
+                    policy.act(idx, obs, rng, ActionOut::Continuous(&mut roll.continuous_actions[k * a..(k + 1) * a]));
+                    env.step_into(ActionRef::Continuous(&roll.continuous_actions[k * a..(k + 1) * a]), cur)
+                }
+                .map_err(wrap)?;
+                roll.rewards[k] = tr.reward;
+                roll.costs[k] = tr.cost;
+                roll.terminated[k] = tr.terminated;
+                roll.truncated[k] = tr.truncated;
+                roll.autoreset[k] = false;
+                if let Some(e) = tr.info.episode {
+                    roll.episodes.push((k, e));
+                }
+                if tr.terminated || tr.truncated {
+                    match mode {
+                        Autoreset::NextStep => self.needs_reset[j] = true,
+                        Autoreset::SameStep => {
+                            roll.final_obs.push((k, cur.to_vec()));
+                            env.reset_into(None, cur).map_err(wrap)?;
+                        }
                     }
                 }
             }
         }
+        // Mirror the last step into the per-step buffers, so `rewards()` etc. describe it.
+        if roll.steps > 0 {
+            let last = (roll.steps - 1) * c;
+            out.rewards.copy_from_slice(&roll.rewards[last..last + c]);
+            out.costs.copy_from_slice(&roll.costs[last..last + c]);
+            out.terminated.copy_from_slice(&roll.terminated[last..last + c]);
+            out.truncated.copy_from_slice(&roll.truncated[last..last + c]);
+            out.autoreset.copy_from_slice(&roll.autoreset[last..last + c]);
+            out.has_final.fill(false);
+            out.infos.fill(Info::default());
+        }
         Ok(())
     }
 }
+
+/// A policy reference with its lifetime erased, handed to workers for the duration of one
+/// [`VecEnv::rollout`] call.
+struct PolicyPtr(*const (dyn VecPolicy + 'static));
+// SAFETY: the pointee is `Sync`; `rollout` does not return (or unwind) before every worker has
+// finished with the pointer (see `WaitGuard`).
+unsafe impl Send for PolicyPtr {}
+
+/// Keeps a value on cache lines of its own.
+#[repr(align(128))]
+struct Padded<T>(T);
 
 /// What a worker owns, behind a mutex that only its worker and the vector take, in turn.
 struct WorkerState<E> {
@@ -186,15 +413,19 @@ struct WorkerState<E> {
     cmd: Cmd,
     disc: Vec<usize>,
     cont: Vec<f32>,
+    roll: Rollout,
+    policy: Option<PolicyPtr>,
     result: Result<()>,
 }
 
+#[repr(align(128))]
 struct Shared<E> {
     state: Mutex<WorkerState<E>>,
     /// Bumped by the vector to issue a command.
-    epoch: AtomicU64,
-    /// Set by the worker to the epoch it has finished.
-    done: AtomicU64,
+    epoch: Padded<AtomicU64>,
+    /// Set by the worker to the epoch it has finished; on a line of its own, since the vector spins
+    /// on it while the worker works.
+    done: Padded<AtomicU64>,
     sleeping: AtomicBool,
     shutdown: AtomicBool,
 }
@@ -206,7 +437,15 @@ struct Worker<E> {
 
 const SPINS_BEFORE_PARK: u32 = 1 << 14;
 
-fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autoreset) {
+fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, discrete: bool, mode: Autoreset) {
+    if let Ok(mut st) = shared.state.lock() {
+        let st = &mut *st;
+        st.chunk.needs_reset = st.chunk.needs_reset.clone();
+        st.chunk.policy_rngs = st.chunk.policy_rngs.clone();
+        st.out = st.out.clone();
+        st.disc = st.disc.clone();
+        st.cont = st.cont.clone();
+    }
     let mut seen = 0u64;
     loop {
         let mut spins = 0u32;
@@ -214,7 +453,7 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
             if shared.shutdown.load(Ordering::Acquire) {
                 return;
             }
-            let e = shared.epoch.load(Ordering::Acquire);
+            let e = shared.epoch.0.load(Ordering::Acquire);
             if e != seen {
                 seen = e;
                 break;
@@ -224,7 +463,7 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
                 std::hint::spin_loop();
             } else {
                 shared.sleeping.store(true, Ordering::SeqCst);
-                if shared.epoch.load(Ordering::SeqCst) == seen && !shared.shutdown.load(Ordering::SeqCst) {
+                if shared.epoch.0.load(Ordering::SeqCst) == seen && !shared.shutdown.load(Ordering::SeqCst) {
                     std::thread::park_timeout(std::time::Duration::from_millis(50));
                 }
                 shared.sleeping.store(false, Ordering::SeqCst);
@@ -232,9 +471,51 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
         }
         if let Ok(mut guard) = shared.state.lock() {
             let st = &mut *guard;
-            st.result = st.chunk.run(st.cmd, &st.disc, &st.cont, act_dim, mode, &mut st.out);
+            // A panic (e.g. in a user's policy) must not leave the vector waiting forever.
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match st.cmd {
+                Cmd::Rollout(steps) => match &st.policy {
+                    // SAFETY: see `PolicyPtr`.
+                    Some(p) => {
+                        // Sized here, so the segment lives in this thread's allocations.
+                        st.roll.resize(steps, st.chunk.envs.len(), st.chunk.obs_dim, act_dim, discrete);
+                        st.chunk.rollout(unsafe { &*p.0 }, mode, &mut st.out, &mut st.roll)
+                    }
+                    None => Err(EnvError::InvalidConfig("rollout without a policy".into())),
+                },
+                cmd => st.chunk.run(cmd, &st.disc, &st.cont, act_dim, mode, &mut st.out),
+            }));
+            st.policy = None;
+            st.result = r.unwrap_or_else(|_| Err(EnvError::InvalidConfig("a vector env worker panicked".into())));
         }
-        shared.done.store(seen, Ordering::Release);
+        shared.done.0.store(seen, Ordering::Release);
+    }
+}
+
+/// Waits, also while unwinding, until every worker has finished `epoch`.
+struct WaitGuard<'a, E> {
+    workers: &'a [Worker<E>],
+    epoch: u64,
+}
+
+impl<E> WaitGuard<'_, E> {
+    fn wait(&self) {
+        for w in self.workers {
+            let mut spins = 0u32;
+            while w.shared.done.0.load(Ordering::Acquire) != self.epoch {
+                spins = spins.saturating_add(1);
+                if spins < SPINS_BEFORE_PARK {
+                    std::hint::spin_loop();
+                } else {
+                    std::thread::yield_now();
+                }
+            }
+        }
+    }
+}
+
+impl<E> Drop for WaitGuard<'_, E> {
+    fn drop(&mut self) {
+        self.wait();
     }
 }
 
@@ -244,6 +525,7 @@ pub struct VecEnv<E: DynEnv + 'static = Box<dyn DynEnv>> {
     workers: Vec<Worker<E>>,
     out: Out,
     local_out: Out,
+    local_roll: Rollout,
     n: usize,
     obs_dim: usize,
     act_dim: usize,
@@ -255,32 +537,56 @@ pub struct VecEnv<E: DynEnv + 'static = Box<dyn DynEnv>> {
 }
 
 impl<E: DynEnv + 'static> VecEnv<E> {
-    /// Wraps `envs` (all with the same spaces).
+    /// Wraps `envs` (all with the same spaces). Prefer [`VecEnv::from_fn`], which builds each worker's
+    /// copies on a thread of their own so that no two threads' copies share cache lines.
     pub fn new(envs: Vec<E>, config: VecConfig) -> Result<Self> {
-        let n = envs.len();
+        let ranges = chunk_ranges(envs.len(), config.threads)?;
+        let mut rest = envs.into_iter();
+        let groups = ranges.iter().map(|r| rest.by_ref().take(r.len()).collect()).collect();
+        Self::from_groups(groups, config)
+    }
+
+    /// `n` copies built by `f(i)`; the copies a worker thread will step are built on a thread apart.
+    pub fn from_fn(n: usize, config: VecConfig, f: impl Fn(usize) -> Result<E> + Sync) -> Result<Self> {
+        let ranges = chunk_ranges(n, config.threads)?;
+        let build = |r: &std::ops::Range<usize>| r.clone().map(&f).collect::<Result<Vec<E>>>();
+        let groups = std::thread::scope(|s| {
+            let handles: Vec<_> = ranges[1..].iter().map(|r| s.spawn(|| build(r))).collect();
+            let mut groups = vec![build(&ranges[0])];
+            groups.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(poisoned()))));
+            groups.into_iter().collect::<Result<Vec<_>>>()
+        })?;
+        Self::from_groups(groups, config)
+    }
+
+    /// Builds from one group of copies per thread (the first group is stepped by the caller).
+    fn from_groups(groups: Vec<Vec<E>>, config: VecConfig) -> Result<Self> {
+        let n: usize = groups.iter().map(Vec::len).sum();
         let first =
-            envs.first().ok_or_else(|| EnvError::InvalidConfig("a vector env needs at least one copy".into()))?;
+            groups[0].first().ok_or_else(|| EnvError::InvalidConfig("a vector env needs at least one copy".into()))?;
         let observation_space = first.observation_space().clone();
         let action_space = first.action_space().clone();
-        if let Some(i) =
-            envs.iter().position(|e| e.observation_space() != &observation_space || e.action_space() != &action_space)
+        if let Some(i) = groups
+            .iter()
+            .flatten()
+            .position(|e| e.observation_space() != &observation_space || e.action_space() != &action_space)
         {
             return Err(EnvError::InvalidConfig(format!("copy {i} has different spaces from copy 0")));
         }
-        if config.threads == 0 {
-            return Err(EnvError::InvalidConfig("threads must be at least 1".into()));
-        }
         let obs_dim = observation_space.flat_dim();
         let act_dim = action_space.flat_dim();
-        let threads = config.threads.min(n);
-        // Contiguous chunks, sizes differing by at most one.
+        let threads = groups.len();
         let mut chunks = Vec::with_capacity(threads);
-        let mut rest = envs.into_iter();
         let mut offset = 0;
-        for t in 0..threads {
-            let size = n / threads + usize::from(t < n % threads);
-            let envs: Vec<E> = rest.by_ref().take(size).collect();
-            chunks.push(Chunk { envs, offset, needs_reset: vec![false; size] });
+        for envs in groups {
+            let size = envs.len();
+            chunks.push(Chunk {
+                envs,
+                offset,
+                needs_reset: vec![false; size],
+                obs_dim,
+                policy_rngs: vec![EnvRng::seed_from_u64(0); size],
+            });
             offset += size;
         }
         let local = chunks.remove(0);
@@ -295,18 +601,21 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                         cmd: Cmd::StepRandom,
                         disc: vec![0; size],
                         cont: vec![0.0; size * act_dim],
+                        roll: Rollout::default(),
+                        policy: None,
                         result: Ok(()),
                     }),
-                    epoch: AtomicU64::new(0),
-                    done: AtomicU64::new(0),
+                    epoch: Padded(AtomicU64::new(0)),
+                    done: Padded(AtomicU64::new(0)),
                     sleeping: AtomicBool::new(false),
                     shutdown: AtomicBool::new(false),
                 });
                 let s = Arc::clone(&shared);
                 let mode = config.autoreset;
+                let discrete = action_space.as_discrete().is_some();
                 let handle = std::thread::Builder::new()
                     .name("trustrl-vecenv".into())
-                    .spawn(move || worker_loop(s, act_dim, mode))
+                    .spawn(move || worker_loop(s, act_dim, discrete, mode))
                     .map_err(|e| EnvError::InvalidConfig(format!("cannot spawn a worker thread: {e}")))?;
                 Ok(Worker { shared, handle: Some(handle) })
             })
@@ -317,6 +626,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             workers,
             out: Out::new(n, obs_dim),
             local_out,
+            local_roll: Rollout::default(),
             n,
             obs_dim,
             act_dim,
@@ -328,56 +638,64 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         })
     }
 
-    /// `n` copies built by `f(i)`.
-    pub fn from_fn(n: usize, config: VecConfig, f: impl FnMut(usize) -> Result<E>) -> Result<Self> {
-        let envs = (0..n).map(f).collect::<Result<Vec<_>>>()?;
-        Self::new(envs, config)
-    }
-
-    fn run(&mut self, cmd: Cmd, disc: &[usize], cont: &[f32]) -> Result<()> {
+    /// Issues `cmd` to the workers, runs the local chunk, waits and gathers. `policy` goes with
+    /// `Cmd::Rollout`.
+    fn run(&mut self, cmd: Cmd, disc: &[usize], cont: &[f32], policy: Option<&dyn VecPolicy>) -> Result<()> {
         if !matches!(cmd, Cmd::Reset(_)) && !self.was_reset {
             return Err(EnvError::StepBeforeReset);
         }
         self.epoch += 1;
+        let discrete = self.action_space.as_discrete().is_some();
         for w in &self.workers {
             {
                 let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
+                let st = &mut *st;
                 let (a, b) = (st.chunk.offset, st.chunk.offset + st.chunk.envs.len());
                 st.cmd = cmd;
                 match cmd {
                     Cmd::StepDiscrete => st.disc.copy_from_slice(&disc[a..b]),
                     Cmd::StepContinuous => st.cont.copy_from_slice(&cont[a * self.act_dim..b * self.act_dim]),
+                    Cmd::Rollout(_) => {
+                        // SAFETY: the lifetime is erased only for this call; `WaitGuard` below keeps
+                        // this function from returning or unwinding before the worker is done with it.
+                        st.policy = policy.map(|p| {
+                            PolicyPtr(unsafe {
+                                std::mem::transmute::<*const (dyn VecPolicy + '_), *const (dyn VecPolicy + 'static)>(p)
+                            })
+                        });
+                    }
                     _ => {}
                 }
             }
-            w.shared.epoch.store(self.epoch, Ordering::SeqCst);
+            w.shared.epoch.0.store(self.epoch, Ordering::SeqCst);
             if w.shared.sleeping.load(Ordering::SeqCst) {
                 if let Some(h) = &w.handle {
                     h.thread().unpark();
                 }
             }
         }
+        let guard = WaitGuard { workers: &self.workers, epoch: self.epoch };
+
         let nl = self.local.envs.len();
-        let local_result = self.local.run(
-            cmd,
-            &disc[..disc.len().min(nl)],
-            &cont[..cont.len().min(nl * self.act_dim)],
-            self.act_dim,
-            self.config.autoreset,
-            &mut self.local_out,
-        );
-        self.local_out.copy_into(&mut self.out, 0, self.obs_dim);
-        let mut result = local_result;
-        for w in &self.workers {
-            let mut spins = 0u32;
-            while w.shared.done.load(Ordering::Acquire) != self.epoch {
-                spins = spins.saturating_add(1);
-                if spins < SPINS_BEFORE_PARK {
-                    std::hint::spin_loop();
-                } else {
-                    std::thread::yield_now();
-                }
+        let mode = self.config.autoreset;
+        let mut result = match (cmd, policy) {
+            (Cmd::Rollout(steps), Some(p)) => {
+                self.local_roll.resize(steps, nl, self.obs_dim, self.act_dim, discrete);
+                self.local.rollout(p, mode, &mut self.local_out, &mut self.local_roll)
             }
+            _ => self.local.run(
+                cmd,
+                &disc[..disc.len().min(nl)],
+                &cont[..cont.len().min(nl * self.act_dim)],
+                self.act_dim,
+                mode,
+                &mut self.local_out,
+            ),
+        };
+        guard.wait();
+        drop(guard);
+        self.local_out.copy_into(&mut self.out, 0, self.obs_dim);
+        for w in &self.workers {
             let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
             let st = &mut *st;
             st.out.copy_into(&mut self.out, st.chunk.offset, self.obs_dim);
@@ -388,9 +706,26 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         result
     }
 
+    /// Collects a rollout segment of `steps` steps per copy with `policy`, evaluated on the threads
+    /// that step the copies: one synchronisation per segment instead of one per step, which is what
+    /// makes worker threads pay for cheap environments. Autoreset applies as in [`VecEnv::step`].
+    pub fn rollout(&mut self, steps: usize, policy: &dyn VecPolicy, out: &mut Rollout) -> Result<()> {
+        let discrete = self.action_space.as_discrete().is_some();
+        self.run(Cmd::Rollout(steps), &[], &[], Some(policy))?;
+        out.resize(steps, self.n, self.obs_dim, self.act_dim, discrete);
+        out.scatter(&self.local_roll, 0);
+        for w in &self.workers {
+            let st = w.shared.state.lock().map_err(|_| poisoned())?;
+            out.scatter(&st.roll, st.chunk.offset);
+        }
+        out.final_obs.sort_by_key(|(k, _)| *k);
+        out.episodes.sort_by_key(|(k, _)| *k);
+        Ok(())
+    }
+
     /// Resets every copy; `Some(s)` seeds copy `i` with `s + i`.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
-        self.run(Cmd::Reset(seed), &[], &[])?;
+        self.run(Cmd::Reset(seed), &[], &[], None)?;
         self.was_reset = true;
         Ok(())
     }
@@ -407,7 +742,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                         a.len()
                     )));
                 }
-                self.run(Cmd::StepDiscrete, a, &[])
+                self.run(Cmd::StepDiscrete, a, &[], None)
             }
             VecActions::Continuous(a) => {
                 if self.action_space.as_box().is_none() || a.len() != self.n * self.act_dim {
@@ -419,9 +754,9 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                         a.len()
                     )));
                 }
-                self.run(Cmd::StepContinuous, &[], a)
+                self.run(Cmd::StepContinuous, &[], a, None)
             }
-            VecActions::Random => self.run(Cmd::StepRandom, &[], &[]),
+            VecActions::Random => self.run(Cmd::StepRandom, &[], &[], None),
         }
     }
 
@@ -498,6 +833,25 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         }
         Err(EnvError::InvalidConfig(format!("copy {i} not found")))
     }
+}
+
+/// Contiguous ranges of copies, one per thread, sizes differing by at most one.
+fn chunk_ranges(n: usize, threads: usize) -> Result<Vec<std::ops::Range<usize>>> {
+    if n == 0 {
+        return Err(EnvError::InvalidConfig("a vector env needs at least one copy".into()));
+    }
+    if threads == 0 {
+        return Err(EnvError::InvalidConfig("threads must be at least 1".into()));
+    }
+    let threads = threads.min(n);
+    let mut start = 0;
+    Ok((0..threads)
+        .map(|t| {
+            let size = n / threads + usize::from(t < n % threads);
+            start += size;
+            start - size..start
+        })
+        .collect())
 }
 
 fn poisoned() -> EnvError {

@@ -105,9 +105,9 @@ fn results_do_not_depend_on_the_number_of_threads() {
     for mode in [Autoreset::NextStep, Autoreset::SameStep] {
         for id in ["CartPole-v1", "Pendulum-v1", "FrozenLake-v1"] {
             let one = trace(1, mode, id);
-            assert_eq!(one, trace(2, mode, id), "{id} {mode:?}");
-            assert_eq!(one, trace(3, mode, id), "{id} {mode:?}");
-            assert_eq!(one, trace(1, mode, id), "{id} {mode:?}: same seed, same result");
+            assert!(one == trace(2, mode, id), "{id} {mode:?}: 2 threads differ");
+            assert!(one == trace(3, mode, id), "{id} {mode:?}: 3 threads differ");
+            assert!(one == trace(1, mode, id), "{id} {mode:?}: same seed, different result");
         }
     }
 }
@@ -137,4 +137,72 @@ fn copies_are_reachable_for_parameter_changes() {
         assert_eq!(v.with_env_mut(i, |e| e.param("length")).unwrap().unwrap(), 0.5 + i as f64);
     }
     assert!(v.with_env_mut(4, |_| ()).is_err());
+}
+
+fn collect(threads: usize, mode: Autoreset) -> (trustrl_env::vector::Rollout, Vec<f32>) {
+    use trustrl_env::vector::{RandomPolicy, Rollout};
+    let mut v = VecEnv::make("CartPole-v1", 5, VecConfig { autoreset: mode, threads }).unwrap();
+    v.reset(Some(3)).unwrap();
+    let policy = RandomPolicy(v.action_space().clone());
+    let mut r = Rollout::default();
+    v.rollout(64, &policy, &mut r).unwrap();
+    v.rollout(64, &policy, &mut r).unwrap(); // a second segment continues the episodes
+    (r, v.obs().to_vec())
+}
+
+#[test]
+fn rollouts_do_not_depend_on_the_number_of_threads() {
+    for mode in [Autoreset::NextStep, Autoreset::SameStep] {
+        let one = collect(1, mode);
+        assert!(one == collect(2, mode), "{mode:?}: 2 threads differ");
+        assert!(one == collect(3, mode), "{mode:?}: 3 threads differ");
+        assert!(one.0.terminated.iter().any(|&t| t), "random CartPole episodes end within 64 steps");
+        assert_eq!(one.0.autoreset.iter().any(|&t| t), mode == Autoreset::NextStep);
+        assert_eq!(one.0.final_obs.is_empty(), mode == Autoreset::NextStep);
+    }
+}
+
+#[test]
+fn a_rollout_equals_stepping_with_the_same_actions() {
+    use trustrl_env::vector::{ActionOut, Rollout};
+    let policy = |i: usize, obs: &[f32], _: &mut trustrl_env::EnvRng, a: ActionOut<'_>| {
+        if let ActionOut::Discrete(a) = a {
+            *a = usize::from(obs[2] + 0.1 * i as f32 > 0.0);
+        }
+    };
+    let mut v = VecEnv::make("CartPole-v1", 4, VecConfig { threads: 2, ..Default::default() }).unwrap();
+    v.reset(Some(0)).unwrap();
+    let mut r = Rollout::default();
+    v.rollout(300, &policy, &mut r).unwrap();
+    let mut w = VecEnv::make("CartPole-v1", 4, VecConfig::default()).unwrap();
+    w.reset(Some(0)).unwrap();
+    for t in 0..300 {
+        let rows = &r.obs[t * 16..(t + 1) * 16];
+        assert_eq!(rows, w.obs(), "step {t}");
+        let actions = &r.discrete_actions[t * 4..(t + 1) * 4];
+        for i in 0..4 {
+            if !r.autoreset[t * 4 + i] {
+                assert_eq!(actions[i], usize::from(rows[i * 4 + 2] + 0.1 * i as f32 > 0.0));
+            }
+        }
+        w.step(VecActions::Discrete(actions)).unwrap();
+        assert_eq!(&r.rewards[t * 4..(t + 1) * 4], w.rewards());
+        assert_eq!(&r.terminated[t * 4..(t + 1) * 4], w.terminated());
+        assert_eq!(&r.autoreset[t * 4..(t + 1) * 4], w.autoreset());
+    }
+    assert_eq!(v.obs(), w.obs());
+}
+
+#[test]
+fn a_panicking_policy_is_an_error_not_a_hang() {
+    use trustrl_env::vector::{ActionOut, Rollout};
+    let mut v = VecEnv::make("CartPole-v1", 4, VecConfig { threads: 2, ..Default::default() }).unwrap();
+    v.reset(Some(0)).unwrap();
+    let policy = |i: usize, _: &[f32], _: &mut trustrl_env::EnvRng, _: ActionOut<'_>| {
+        if i == 3 {
+            panic!("policy bug");
+        }
+    };
+    let mut r = Rollout::default();
+    assert!(v.rollout(10, &policy, &mut r).is_err());
 }

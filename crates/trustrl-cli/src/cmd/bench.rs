@@ -2,7 +2,7 @@ use super::env_arg_error;
 use crate::usage;
 use std::process::ExitCode;
 use std::time::Instant;
-use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
+use trustrl_env::vector::{Autoreset, RandomPolicy, Rollout, VecActions, VecConfig, VecEnv};
 use trustrl_env::{make, DynEnv};
 
 #[derive(clap::Subcommand)]
@@ -24,6 +24,10 @@ pub struct EnvArgs {
     /// Threads stepping a vector environment (the calling thread included).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// With several copies: steps per copy collected per call of `VecEnv::rollout` (random policy
+    /// evaluated on the stepping threads); 1 calls `VecEnv::step` once per batch instead.
+    #[arg(long, default_value_t = 128)]
+    segment: usize,
     /// Autoreset mode of a vector environment.
     #[arg(long, value_enum, default_value_t = AutoresetArg::NextStep)]
     autoreset: AutoresetArg,
@@ -64,8 +68,8 @@ fn single(env: &mut dyn DynEnv, steps: u64, seed: u64) -> anyhow::Result<u64> {
 }
 
 fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
-    if a.envs == 0 || a.threads == 0 || a.steps == 0 {
-        return usage("--envs, --threads and --steps must be at least 1");
+    if a.envs == 0 || a.threads == 0 || a.steps == 0 || a.segment == 0 {
+        return usage("--envs, --threads, --steps and --segment must be at least 1");
     }
     let autoreset = match a.autoreset {
         AutoresetArg::NextStep => Autoreset::NextStep,
@@ -82,10 +86,20 @@ fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
         venv.reset(Some(a.seed))?;
         let batches = a.steps.div_ceil(a.envs as u64);
         let t0 = Instant::now();
-        for _ in 0..batches {
-            venv.step(VecActions::Random)?;
+        if a.segment == 1 {
+            for _ in 0..batches {
+                venv.step(VecActions::Random)?;
+            }
+        } else {
+            let policy = RandomPolicy(venv.action_space().clone());
+            let mut rollout = Rollout::default();
+            let segments = batches.div_ceil(a.segment as u64);
+            for _ in 0..segments {
+                venv.rollout(a.segment, &policy, &mut rollout)?;
+            }
         }
         std::hint::black_box(venv.obs());
+        let batches = if a.segment == 1 { batches } else { batches.div_ceil(a.segment as u64) * a.segment as u64 };
         (t0.elapsed().as_secs_f64(), batches * a.envs as u64, venv.threads())
     };
     let steps_per_s = steps as f64 / seconds;
@@ -94,6 +108,7 @@ fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
             "{}",
             serde_json::json!({
                 "env": a.id, "envs": a.envs, "threads": threads, "steps": steps,
+                "segment": if a.envs == 1 && a.threads == 1 { 1 } else { a.segment },
                 "seconds": seconds, "steps_per_s": steps_per_s,
                 "autoreset": match autoreset { Autoreset::NextStep => "next-step", Autoreset::SameStep => "same-step" },
             })
