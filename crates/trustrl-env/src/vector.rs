@@ -158,11 +158,13 @@ impl<F: Fn(usize, &[f32], &mut EnvRng, ActionOut<'_>) + Sync> VecPolicy for F {
     }
 }
 
-/// A rollout segment, time-major like CleanRL's buffers: entry `(t, i)` is at `t * num_envs + i`.
+/// A rollout segment, **env-major**: entry `(i, t)` (copy `i`, step `t`) is at `i * steps + t`, so each
+/// copy's trajectory is contiguous (what GAE walks backwards) and each stepping thread writes one
+/// contiguous block of its own, directly, with no copy and no shared cache lines.
 ///
-/// `obs[t, i]` is the observation copy `i`'s action `t` was chosen from; `rewards`, `costs`,
+/// `obs[(i, t)]` is the observation copy `i`'s action `t` was chosen from; `rewards`, `costs`,
 /// `terminated`, `truncated` are what that step returned. Under [`Autoreset::NextStep`] the entries
-/// with `autoreset[t, i]` are resets, not transitions (their action was not used): skip them. After
+/// with `autoreset[(i, t)]` are resets, not transitions (their action was not used): skip them. After
 /// the rollout, [`VecEnv::obs`] holds the observations to bootstrap from.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Rollout {
@@ -181,14 +183,21 @@ pub struct Rollout {
     pub truncated: Vec<bool>,
     pub autoreset: Vec<bool>,
     /// Episodes finished in this segment (where an [`crate::wrappers::EpisodeStats`] wrapper reports
-    /// them), as `(t * num_envs + i, summary)`. Per-step infos are left out to keep segments compact.
+    /// them), as `(entry index, summary)`, in entry order. Per-step infos are left out to keep
+    /// segments compact.
     pub episodes: Vec<(usize, EpisodeSummary)>,
     /// Under [`Autoreset::SameStep`]: final observations of the entries that ended an episode, as
-    /// `(t * num_envs + i, observation)`.
+    /// `(entry index, observation)`, in entry order.
     pub final_obs: Vec<(usize, Vec<f32>)>,
 }
 
 impl Rollout {
+    /// Index of entry `(i, t)`.
+    #[inline]
+    pub fn index(&self, i: usize, t: usize) -> usize {
+        i * self.steps + t
+    }
+
     fn resize(&mut self, steps: usize, n: usize, obs_dim: usize, act_dim: usize, discrete: bool) {
         let m = steps * n;
         self.steps = steps;
@@ -207,28 +216,92 @@ impl Rollout {
         self.final_obs.clear();
     }
 
-    /// Copies a chunk's rollout (copies `at..at + chunk.num_envs`) into this one.
-    fn scatter(&mut self, chunk: &Rollout, at: usize) {
-        let (n, c, d, a) = (self.num_envs, chunk.num_envs, self.obs_dim, self.act_dim);
-        for t in 0..self.steps {
-            let (dst, src) = (t * n + at, t * c);
-            self.obs[dst * d..(dst + c) * d].copy_from_slice(&chunk.obs[src * d..(src + c) * d]);
-            if !self.discrete_actions.is_empty() {
-                self.discrete_actions[dst..dst + c].copy_from_slice(&chunk.discrete_actions[src..src + c]);
-            } else {
-                self.continuous_actions[dst * a..(dst + c) * a]
-                    .copy_from_slice(&chunk.continuous_actions[src * a..(src + c) * a]);
-            }
-            self.rewards[dst..dst + c].copy_from_slice(&chunk.rewards[src..src + c]);
-            self.costs[dst..dst + c].copy_from_slice(&chunk.costs[src..src + c]);
-            self.terminated[dst..dst + c].copy_from_slice(&chunk.terminated[src..src + c]);
-            self.truncated[dst..dst + c].copy_from_slice(&chunk.truncated[src..src + c]);
-            self.autoreset[dst..dst + c].copy_from_slice(&chunk.autoreset[src..src + c]);
+    /// Raw pointers to the buffers, for the stepping threads; see [`RawRollout::block`].
+    fn raw(&mut self) -> RawRollout {
+        RawRollout {
+            steps: self.steps,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            obs: self.obs.as_mut_ptr(),
+            discrete: (!self.discrete_actions.is_empty()).then_some(self.discrete_actions.as_mut_ptr()),
+            continuous: self.continuous_actions.as_mut_ptr(),
+            rewards: self.rewards.as_mut_ptr(),
+            costs: self.costs.as_mut_ptr(),
+            terminated: self.terminated.as_mut_ptr(),
+            truncated: self.truncated.as_mut_ptr(),
+            autoreset: self.autoreset.as_mut_ptr(),
         }
-        let remap = |k: usize| (k / c) * n + at + k % c;
-        self.final_obs.extend(chunk.final_obs.iter().map(|(k, o)| (remap(*k), o.clone())));
-        self.episodes.extend(chunk.episodes.iter().map(|(k, e)| (remap(*k), *e)));
     }
+}
+
+/// A chunk's part of a [`Rollout`]: copies `at..at + c`, all steps.
+struct Block<'a> {
+    steps: usize,
+    obs: &'a mut [f32],
+    discrete: Option<&'a mut [usize]>,
+    continuous: &'a mut [f32],
+    rewards: &'a mut [f64],
+    costs: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    autoreset: &'a mut [bool],
+}
+
+/// The buffers of a resized [`Rollout`] as raw pointers, so that each stepping thread can write its
+/// own disjoint block.
+#[derive(Clone, Copy)]
+struct RawRollout {
+    steps: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    obs: *mut f32,
+    discrete: Option<*mut usize>,
+    continuous: *mut f32,
+    rewards: *mut f64,
+    costs: *mut f64,
+    terminated: *mut bool,
+    truncated: *mut bool,
+    autoreset: *mut bool,
+}
+
+// SAFETY: a `RawRollout` is only dereferenced through `block`, whose callers keep blocks disjoint and
+// the buffers alive and unmoved until every thread is done (`VecEnv::rollout` waits via `WaitGuard`).
+unsafe impl Send for RawRollout {}
+
+impl RawRollout {
+    /// The block of copies `at..at + c`.
+    ///
+    /// # Safety
+    /// The rollout must be resized for at least `at + c` copies and outlive the block, and no other
+    /// live block or reference may overlap it.
+    unsafe fn block<'a>(&self, at: usize, c: usize) -> Block<'a> {
+        let (t, d, a) = (self.steps, self.obs_dim, self.act_dim);
+        let (e0, m) = (at * t, c * t);
+        unsafe {
+            Block {
+                steps: t,
+                obs: std::slice::from_raw_parts_mut(self.obs.add(e0 * d), m * d),
+                discrete: self.discrete.map(|p| std::slice::from_raw_parts_mut(p.add(e0), m)),
+                continuous: if self.discrete.is_some() {
+                    &mut []
+                } else {
+                    std::slice::from_raw_parts_mut(self.continuous.add(e0 * a), m * a)
+                },
+                rewards: std::slice::from_raw_parts_mut(self.rewards.add(e0), m),
+                costs: std::slice::from_raw_parts_mut(self.costs.add(e0), m),
+                terminated: std::slice::from_raw_parts_mut(self.terminated.add(e0), m),
+                truncated: std::slice::from_raw_parts_mut(self.truncated.add(e0), m),
+                autoreset: std::slice::from_raw_parts_mut(self.autoreset.add(e0), m),
+            }
+        }
+    }
+}
+
+/// What a chunk found while rolling out that is not per-entry: `(copy within chunk, t, …)`.
+#[derive(Debug, Default)]
+struct Extras {
+    episodes: Vec<(usize, usize, EpisodeSummary)>,
+    final_obs: Vec<(usize, usize, Vec<f32>)>,
 }
 
 /// A contiguous range of copies and the per-copy bookkeeping.
@@ -329,67 +402,85 @@ impl<E: DynEnv> Chunk<E> {
     }
 
     /// Collects `roll.steps` steps of every copy with `policy` (roll is sized for this chunk).
-    fn rollout(&mut self, policy: &dyn VecPolicy, mode: Autoreset, out: &mut Out, roll: &mut Rollout) -> Result<()> {
-        // The same rules as `step_one`, written straight into the segment: this loop is the hot path.
-        let (c, d, a) = (self.envs.len(), self.obs_dim, roll.act_dim);
-        let discrete = !roll.discrete_actions.is_empty();
-        for t in 0..roll.steps {
-            for j in 0..c {
-                let k = t * c + j;
-                let idx = self.offset + j;
-                let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
-                let cur = &mut out.obs[j * d..(j + 1) * d];
-                roll.obs[k * d..(k + 1) * d].copy_from_slice(cur);
-                let env = &mut self.envs[j];
+    fn rollout(
+        &mut self,
+        policy: &dyn VecPolicy,
+        mode: Autoreset,
+        out: &mut Out,
+        mut b: Block<'_>,
+        x: &mut Extras,
+    ) -> Result<()> {
+        // The same rules as `step_one`, written straight into the block: this loop is the hot path.
+        // Each step writes its observation directly into the next entry (the last into `out.obs`),
+        // so no observation is copied.
+        let (d, steps) = (self.obs_dim, b.steps);
+        let a = if steps == 0 || self.envs.is_empty() { 0 } else { b.continuous.len() / (steps * self.envs.len()) };
+        x.episodes.clear();
+        x.final_obs.clear();
+        if steps == 0 {
+            return Ok(());
+        }
+        for j in 0..self.envs.len() {
+            let idx = self.offset + j;
+            let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
+            let env = &mut self.envs[j];
+            let rng = &mut self.policy_rngs[j];
+            let base = j * steps;
+            b.obs[base * d..(base + 1) * d].copy_from_slice(&out.obs[j * d..(j + 1) * d]);
+            for t in 0..steps {
+                let k = base + t;
+                let (head, tail) = b.obs.split_at_mut((k + 1) * d);
+                let obs = &head[k * d..];
+                let next = if t + 1 < steps { &mut tail[..d] } else { &mut out.obs[j * d..(j + 1) * d] };
                 if self.needs_reset[j] {
-                    env.reset_into(None, cur).map_err(wrap)?;
+                    env.reset_into(None, next).map_err(wrap)?;
                     self.needs_reset[j] = false;
-                    roll.rewards[k] = 0.0;
-                    roll.costs[k] = 0.0;
-                    roll.terminated[k] = false;
-                    roll.truncated[k] = false;
-                    roll.autoreset[k] = true;
+                    b.rewards[k] = 0.0;
+                    b.costs[k] = 0.0;
+                    b.terminated[k] = false;
+                    b.truncated[k] = false;
+                    b.autoreset[k] = true;
                     continue;
                 }
-                let obs = &roll.obs[k * d..(k + 1) * d];
-                let rng = &mut self.policy_rngs[j];
-                let tr = if discrete {
-                    policy.act(idx, obs, rng, ActionOut::Discrete(&mut roll.discrete_actions[k]));
-                    env.step_into(ActionRef::Discrete(roll.discrete_actions[k]), cur)
-                } else {
-                    policy.act(idx, obs, rng, ActionOut::Continuous(&mut roll.continuous_actions[k * a..(k + 1) * a]));
-                    env.step_into(ActionRef::Continuous(&roll.continuous_actions[k * a..(k + 1) * a]), cur)
+                let tr = match &mut b.discrete {
+                    Some(disc) => {
+                        policy.act(idx, obs, rng, ActionOut::Discrete(&mut disc[k]));
+                        env.step_into(ActionRef::Discrete(disc[k]), next)
+                    }
+                    None => {
+                        let act = &mut b.continuous[k * a..(k + 1) * a];
+                        policy.act(idx, obs, rng, ActionOut::Continuous(act));
+                        env.step_into(ActionRef::Continuous(act), next)
+                    }
                 }
                 .map_err(wrap)?;
-                roll.rewards[k] = tr.reward;
-                roll.costs[k] = tr.cost;
-                roll.terminated[k] = tr.terminated;
-                roll.truncated[k] = tr.truncated;
-                roll.autoreset[k] = false;
+                b.rewards[k] = tr.reward;
+                b.costs[k] = tr.cost;
+                b.terminated[k] = tr.terminated;
+                b.truncated[k] = tr.truncated;
+                b.autoreset[k] = false;
                 if let Some(e) = tr.info.episode {
-                    roll.episodes.push((k, e));
+                    x.episodes.push((j, t, e));
                 }
                 if tr.terminated || tr.truncated {
                     match mode {
                         Autoreset::NextStep => self.needs_reset[j] = true,
                         Autoreset::SameStep => {
-                            roll.final_obs.push((k, cur.to_vec()));
-                            env.reset_into(None, cur).map_err(wrap)?;
+                            x.final_obs.push((j, t, next.to_vec()));
+                            env.reset_into(None, next).map_err(wrap)?;
                         }
                     }
                 }
             }
-        }
-        // Mirror the last step into the per-step buffers, so `rewards()` etc. describe it.
-        if roll.steps > 0 {
-            let last = (roll.steps - 1) * c;
-            out.rewards.copy_from_slice(&roll.rewards[last..last + c]);
-            out.costs.copy_from_slice(&roll.costs[last..last + c]);
-            out.terminated.copy_from_slice(&roll.terminated[last..last + c]);
-            out.truncated.copy_from_slice(&roll.truncated[last..last + c]);
-            out.autoreset.copy_from_slice(&roll.autoreset[last..last + c]);
-            out.has_final.fill(false);
-            out.infos.fill(Info::default());
+            // Mirror the last step into the per-step buffers, so `rewards()` etc. describe it.
+            let last = base + steps - 1;
+            out.rewards[j] = b.rewards[last];
+            out.costs[j] = b.costs[last];
+            out.terminated[j] = b.terminated[last];
+            out.truncated[j] = b.truncated[last];
+            out.autoreset[j] = b.autoreset[last];
+            out.has_final[j] = false;
+            out.infos[j] = Info::default();
         }
         Ok(())
     }
@@ -413,7 +504,9 @@ struct WorkerState<E> {
     cmd: Cmd,
     disc: Vec<usize>,
     cont: Vec<f32>,
-    roll: Rollout,
+    /// Where `Cmd::Rollout` writes (this worker's block of the caller's rollout) and what else it found.
+    raw: Option<RawRollout>,
+    extras: Extras,
     policy: Option<PolicyPtr>,
     result: Result<()>,
 }
@@ -437,7 +530,7 @@ struct Worker<E> {
 
 const SPINS_BEFORE_PARK: u32 = 1 << 14;
 
-fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, discrete: bool, mode: Autoreset) {
+fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autoreset) {
     if let Ok(mut st) = shared.state.lock() {
         let st = &mut *st;
         st.chunk.needs_reset = st.chunk.needs_reset.clone();
@@ -473,18 +566,20 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, discrete: bool
             let st = &mut *guard;
             // A panic (e.g. in a user's policy) must not leave the vector waiting forever.
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match st.cmd {
-                Cmd::Rollout(steps) => match &st.policy {
-                    // SAFETY: see `PolicyPtr`.
-                    Some(p) => {
-                        // Sized here, so the segment lives in this thread's allocations.
-                        st.roll.resize(steps, st.chunk.envs.len(), st.chunk.obs_dim, act_dim, discrete);
-                        st.chunk.rollout(unsafe { &*p.0 }, mode, &mut st.out, &mut st.roll)
+                Cmd::Rollout(_) => match (&st.policy, st.raw) {
+                    (Some(p), Some(raw)) => {
+                        // SAFETY: this worker's block is disjoint from every other thread's, and the
+                        // caller waits for us before touching the rollout again (see `RawRollout`).
+                        let block = unsafe { raw.block(st.chunk.offset, st.chunk.envs.len()) };
+                        // SAFETY: see `PolicyPtr`.
+                        st.chunk.rollout(unsafe { &*p.0 }, mode, &mut st.out, block, &mut st.extras)
                     }
-                    None => Err(EnvError::InvalidConfig("rollout without a policy".into())),
+                    _ => Err(EnvError::InvalidConfig("rollout without a policy or buffer".into())),
                 },
                 cmd => st.chunk.run(cmd, &st.disc, &st.cont, act_dim, mode, &mut st.out),
             }));
             st.policy = None;
+            st.raw = None;
             st.result = r.unwrap_or_else(|_| Err(EnvError::InvalidConfig("a vector env worker panicked".into())));
         }
         shared.done.0.store(seen, Ordering::Release);
@@ -525,7 +620,7 @@ pub struct VecEnv<E: DynEnv + 'static = Box<dyn DynEnv>> {
     workers: Vec<Worker<E>>,
     out: Out,
     local_out: Out,
-    local_roll: Rollout,
+    local_extras: Extras,
     n: usize,
     obs_dim: usize,
     act_dim: usize,
@@ -601,7 +696,8 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                         cmd: Cmd::StepRandom,
                         disc: vec![0; size],
                         cont: vec![0.0; size * act_dim],
-                        roll: Rollout::default(),
+                        raw: None,
+                        extras: Extras::default(),
                         policy: None,
                         result: Ok(()),
                     }),
@@ -612,10 +708,9 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 });
                 let s = Arc::clone(&shared);
                 let mode = config.autoreset;
-                let discrete = action_space.as_discrete().is_some();
                 let handle = std::thread::Builder::new()
                     .name("trustrl-vecenv".into())
-                    .spawn(move || worker_loop(s, act_dim, discrete, mode))
+                    .spawn(move || worker_loop(s, act_dim, mode))
                     .map_err(|e| EnvError::InvalidConfig(format!("cannot spawn a worker thread: {e}")))?;
                 Ok(Worker { shared, handle: Some(handle) })
             })
@@ -626,7 +721,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             workers,
             out: Out::new(n, obs_dim),
             local_out,
-            local_roll: Rollout::default(),
+            local_extras: Extras::default(),
             n,
             obs_dim,
             act_dim,
@@ -638,14 +733,23 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         })
     }
 
-    /// Issues `cmd` to the workers, runs the local chunk, waits and gathers. `policy` goes with
-    /// `Cmd::Rollout`.
-    fn run(&mut self, cmd: Cmd, disc: &[usize], cont: &[f32], policy: Option<&dyn VecPolicy>) -> Result<()> {
+    /// Issues `cmd` to the workers, runs the local chunk, waits and gathers. `Cmd::Rollout` comes with
+    /// a policy and the (resized) rollout to write into.
+    fn run(
+        &mut self,
+        cmd: Cmd,
+        disc: &[usize],
+        cont: &[f32],
+        roll: Option<(&dyn VecPolicy, &mut Rollout)>,
+    ) -> Result<()> {
         if !matches!(cmd, Cmd::Reset(_)) && !self.was_reset {
             return Err(EnvError::StepBeforeReset);
         }
+        let (policy, raw) = match roll {
+            Some((p, r)) => (Some(p), Some(r.raw())),
+            None => (None, None),
+        };
         self.epoch += 1;
-        let discrete = self.action_space.as_discrete().is_some();
         for w in &self.workers {
             {
                 let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
@@ -656,6 +760,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                     Cmd::StepDiscrete => st.disc.copy_from_slice(&disc[a..b]),
                     Cmd::StepContinuous => st.cont.copy_from_slice(&cont[a * self.act_dim..b * self.act_dim]),
                     Cmd::Rollout(_) => {
+                        st.raw = raw;
                         // SAFETY: the lifetime is erased only for this call; `WaitGuard` below keeps
                         // this function from returning or unwinding before the worker is done with it.
                         st.policy = policy.map(|p| {
@@ -675,13 +780,13 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             }
         }
         let guard = WaitGuard { workers: &self.workers, epoch: self.epoch };
-
         let nl = self.local.envs.len();
         let mode = self.config.autoreset;
-        let mut result = match (cmd, policy) {
-            (Cmd::Rollout(steps), Some(p)) => {
-                self.local_roll.resize(steps, nl, self.obs_dim, self.act_dim, discrete);
-                self.local.rollout(p, mode, &mut self.local_out, &mut self.local_roll)
+        let mut result = match (policy, raw) {
+            (Some(p), Some(raw)) => {
+                // SAFETY: the local block (copies 0..nl) is disjoint from the workers' blocks.
+                let block = unsafe { raw.block(0, nl) };
+                self.local.rollout(p, mode, &mut self.local_out, block, &mut self.local_extras)
             }
             _ => self.local.run(
                 cmd,
@@ -708,18 +813,21 @@ impl<E: DynEnv + 'static> VecEnv<E> {
 
     /// Collects a rollout segment of `steps` steps per copy with `policy`, evaluated on the threads
     /// that step the copies: one synchronisation per segment instead of one per step, which is what
-    /// makes worker threads pay for cheap environments. Autoreset applies as in [`VecEnv::step`].
+    /// makes worker threads pay for cheap environments. Each thread writes its copies' entries into
+    /// `out` directly. Autoreset applies as in [`VecEnv::step`].
     pub fn rollout(&mut self, steps: usize, policy: &dyn VecPolicy, out: &mut Rollout) -> Result<()> {
         let discrete = self.action_space.as_discrete().is_some();
-        self.run(Cmd::Rollout(steps), &[], &[], Some(policy))?;
         out.resize(steps, self.n, self.obs_dim, self.act_dim, discrete);
-        out.scatter(&self.local_roll, 0);
+        self.run(Cmd::Rollout(steps), &[], &[], Some((policy, out)))?;
+        let mut gather = |offset: usize, x: &Extras| {
+            out.episodes.extend(x.episodes.iter().map(|(j, t, e)| ((offset + j) * steps + t, *e)));
+            out.final_obs.extend(x.final_obs.iter().map(|(j, t, o)| ((offset + j) * steps + t, o.clone())));
+        };
+        gather(0, &self.local_extras);
         for w in &self.workers {
             let st = w.shared.state.lock().map_err(|_| poisoned())?;
-            out.scatter(&st.roll, st.chunk.offset);
+            gather(st.chunk.offset, &st.extras);
         }
-        out.final_obs.sort_by_key(|(k, _)| *k);
-        out.episodes.sort_by_key(|(k, _)| *k);
         Ok(())
     }
 

@@ -177,18 +177,20 @@ fn a_rollout_equals_stepping_with_the_same_actions() {
     let mut w = VecEnv::make("CartPole-v1", 4, VecConfig::default()).unwrap();
     w.reset(Some(0)).unwrap();
     for t in 0..300 {
-        let rows = &r.obs[t * 16..(t + 1) * 16];
-        assert_eq!(rows, w.obs(), "step {t}");
-        let actions = &r.discrete_actions[t * 4..(t + 1) * 4];
+        let rows: Vec<f32> = (0..4).flat_map(|i| r.obs[r.index(i, t) * 4..r.index(i, t) * 4 + 4].to_vec()).collect();
+        assert_eq!(&rows[..], w.obs(), "step {t}");
+        let actions: Vec<usize> = (0..4).map(|i| r.discrete_actions[r.index(i, t)]).collect();
         for i in 0..4 {
-            if !r.autoreset[t * 4 + i] {
+            if !r.autoreset[r.index(i, t)] {
                 assert_eq!(actions[i], usize::from(rows[i * 4 + 2] + 0.1 * i as f32 > 0.0));
             }
         }
-        w.step(VecActions::Discrete(actions)).unwrap();
-        assert_eq!(&r.rewards[t * 4..(t + 1) * 4], w.rewards());
-        assert_eq!(&r.terminated[t * 4..(t + 1) * 4], w.terminated());
-        assert_eq!(&r.autoreset[t * 4..(t + 1) * 4], w.autoreset());
+        w.step(VecActions::Discrete(&actions)).unwrap();
+        let col = |v: &[f64]| (0..4).map(|i| v[r.index(i, t)]).collect::<Vec<_>>();
+        let colb = |v: &[bool]| (0..4).map(|i| v[r.index(i, t)]).collect::<Vec<_>>();
+        assert_eq!(col(&r.rewards), w.rewards());
+        assert_eq!(colb(&r.terminated), w.terminated());
+        assert_eq!(colb(&r.autoreset), w.autoreset());
     }
     assert_eq!(v.obs(), w.obs());
 }
