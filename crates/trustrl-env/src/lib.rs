@@ -68,3 +68,8 @@ pub use space::{BoxSpace, Discrete, MultiDiscrete, Space};
 /// The RNG every environment owns and every random choice takes explicitly: PCG-64 (MCG variant),
 /// small, fast and reproducible across platforms for a given seed.
 pub type EnvRng = rand_pcg::Pcg64Mcg;
+
+/// The README's examples, compiled and run as doctests so they cannot drift from the code.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -55,6 +55,9 @@ struct StepRecord {
     truncated: bool,
 }
 
+/// `[probability, next_state, reward, terminated]`.
+type OutcomeRecord = (f64, usize, f64, bool);
+
 #[derive(Debug, Deserialize)]
 struct TableFile {
     env: String,
@@ -65,7 +68,7 @@ struct TableFile {
     n_actions: usize,
     isd: Vec<f64>,
     #[serde(rename = "P")]
-    p: Vec<Vec<Vec<(f64, usize, f64, bool)>>>,
+    p: Vec<Vec<Vec<OutcomeRecord>>>,
 }
 
 /// The outcome of checking one file.
@@ -238,10 +241,8 @@ fn check_table(f: &TableFile) -> Result<ParityReport, EnvError> {
                 table.outcomes(s, a).iter().map(|o| (o.prob, o.next_state, o.reward, o.terminated)).collect();
             let theirs = f.p.get(s).and_then(|row| row.get(a));
             r.steps += 1;
-            if theirs != Some(&ours) {
-                if r.mismatches.len() < 5 {
-                    r.mismatches.push(format!("P[{s}][{a}]: {ours:?} vs {theirs:?}"));
-                }
+            if theirs != Some(&ours) && r.mismatches.len() < 5 {
+                r.mismatches.push(format!("P[{s}][{a}]: {ours:?} vs {theirs:?}"));
             }
         }
     }

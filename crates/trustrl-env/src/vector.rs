@@ -112,7 +112,7 @@ enum Cmd {
     StepDiscrete,
     StepContinuous,
     StepRandom,
-    Rollout(usize),
+    Rollout,
 }
 
 /// What one copy does on one step.
@@ -394,7 +394,7 @@ impl<E: DynEnv> Chunk<E> {
                 Cmd::Reset(seed) => Act::Reset(seed),
                 Cmd::StepDiscrete => Act::Do(ActionRef::Discrete(disc[j])),
                 Cmd::StepContinuous => Act::Do(ActionRef::Continuous(&cont[j * act_dim..(j + 1) * act_dim])),
-                Cmd::StepRandom | Cmd::Rollout(_) => Act::Random,
+                Cmd::StepRandom | Cmd::Rollout => Act::Random,
             };
             self.step_one(j, act, mode, out)?;
         }
@@ -566,7 +566,7 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
             let st = &mut *guard;
             // A panic (e.g. in a user's policy) must not leave the vector waiting forever.
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match st.cmd {
-                Cmd::Rollout(_) => match (&st.policy, st.raw) {
+                Cmd::Rollout => match (&st.policy, st.raw) {
                     (Some(p), Some(raw)) => {
                         // SAFETY: this worker's block is disjoint from every other thread's, and the
                         // caller waits for us before touching the rollout again (see `RawRollout`).
@@ -759,7 +759,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 match cmd {
                     Cmd::StepDiscrete => st.disc.copy_from_slice(&disc[a..b]),
                     Cmd::StepContinuous => st.cont.copy_from_slice(&cont[a * self.act_dim..b * self.act_dim]),
-                    Cmd::Rollout(_) => {
+                    Cmd::Rollout => {
                         st.raw = raw;
                         // SAFETY: the lifetime is erased only for this call; `WaitGuard` below keeps
                         // this function from returning or unwinding before the worker is done with it.
@@ -818,7 +818,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
     pub fn rollout(&mut self, steps: usize, policy: &dyn VecPolicy, out: &mut Rollout) -> Result<()> {
         let discrete = self.action_space.as_discrete().is_some();
         out.resize(steps, self.n, self.obs_dim, self.act_dim, discrete);
-        self.run(Cmd::Rollout(steps), &[], &[], Some((policy, out)))?;
+        self.run(Cmd::Rollout, &[], &[], Some((policy, out)))?;
         let mut gather = |offset: usize, x: &Extras| {
             out.episodes.extend(x.episodes.iter().map(|(j, t, e)| ((offset + j) * steps + t, *e)));
             out.final_obs.extend(x.final_obs.iter().map(|(j, t, o)| ((offset + j) * steps + t, o.clone())));

@@ -88,7 +88,9 @@ fn truncation_is_reported_apart_from_termination_with_its_final_obs() {
     }
 }
 
-fn trace(threads: usize, mode: Autoreset, id: &str) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
+type Trace = Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)>;
+
+fn trace(threads: usize, mode: Autoreset, id: &str) -> Trace {
     let mut v = VecEnv::make(id, 7, VecConfig { autoreset: mode, threads }).unwrap();
     assert_eq!(v.threads(), threads.min(7));
     v.reset(Some(42)).unwrap();

@@ -107,6 +107,8 @@ impl Env for CartPole {
         theta += p.tau * theta_dot;
         theta_dot += p.tau * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
+        // Gymnasium's comparison chain, kept literally.
+        #[allow(clippy::manual_range_contains)]
         let terminated = x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD;
         self.phase = Phase::after(terminated);
         Ok(Step { obs: self.obs(), reward: 1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })

@@ -67,7 +67,7 @@ where
     E::Act: AsMut<[f32]> + AsRef<[f32]>,
 {
     pub fn new(env: E, min: f32, max: f32) -> Result<Self> {
-        if !(min < max) || !min.is_finite() || !max.is_finite() {
+        if !min.is_finite() || !max.is_finite() || min >= max {
             return Err(EnvError::InvalidConfig(format!("rescale range [{min}, {max}] must be finite with min < max")));
         }
         let bounds = box_of(env.action_space())?;

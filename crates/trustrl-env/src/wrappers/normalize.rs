@@ -70,7 +70,7 @@ where
 {
     /// `epsilon` default 1e-8; `clip` default `None` (Gymnasium) or `Some(10.0)` (SB3).
     pub fn new(env: E, epsilon: f64, clip: Option<f64>) -> Result<Self> {
-        if !(epsilon > 0.0) {
+        if epsilon.is_nan() || epsilon <= 0.0 {
             return Err(EnvError::InvalidConfig(format!("epsilon must be > 0, got {epsilon}")));
         }
         let dim = env
@@ -157,7 +157,7 @@ pub struct NormalizeReward<E> {
 impl<E: Env> NormalizeReward<E> {
     /// Gymnasium's defaults: `gamma` 0.99, `epsilon` 1e-8.
     pub fn new(env: E, gamma: f64, epsilon: f64) -> Result<Self> {
-        if !(0.0..=1.0).contains(&gamma) || !(epsilon > 0.0) {
+        if !(0.0..=1.0).contains(&gamma) || epsilon.is_nan() || epsilon <= 0.0 {
             return Err(EnvError::InvalidConfig(format!(
                 "need 0 <= gamma <= 1 and epsilon > 0, got {gamma}, {epsilon}"
             )));

@@ -1,0 +1,108 @@
+//! The `trustrl` binary, driven through a small helper.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+struct Out {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+fn trustrl(args: &[&str]) -> Out {
+    let o = Command::new(env!("CARGO_BIN_EXE_trustrl")).args(args).output().expect("run trustrl");
+    Out {
+        code: o.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&o.stdout).into(),
+        stderr: String::from_utf8_lossy(&o.stderr).into(),
+    }
+}
+
+fn parity(name: &str) -> String {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/parity").join(name);
+    assert!(p.exists(), "missing reference data {} (shared/ beside the workspace root)", p.display());
+    p.display().to_string()
+}
+
+#[test]
+fn envs_lists_every_id_with_spaces_and_parameters() {
+    let o = trustrl(&["envs"]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    for id in ["CartPole-v1", "Pendulum-v1", "MountainCar-v0", "Acrobot-v1", "Taxi-v4", "FrozenLake8x8-v1"] {
+        assert!(o.stdout.contains(id), "{id} missing");
+    }
+    assert!(o.stdout.contains("Discrete(2)") && o.stdout.contains("max_torque=2"), "{}", o.stdout);
+    let j = trustrl(&["envs", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&j.stdout).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 9);
+}
+
+#[test]
+fn check_parity_passes_on_the_references_and_summarises() {
+    let files = ["CartPole-v1.json", "Pendulum-v1.json", "Taxi-v4.table.json"].map(parity);
+    let mut args = vec!["check-parity"];
+    args.extend(files.iter().map(String::as_str));
+    let o = trustrl(&args);
+    assert_eq!(o.code, 0, "{}{}", o.stdout, o.stderr);
+    let lines: Vec<&str> = o.stdout.lines().collect();
+    assert_eq!(lines.len(), 4, "one line per file and a summary: {}", o.stdout);
+    assert!(lines[..3].iter().all(|l| l.starts_with("ok ")));
+    assert!(lines[3].starts_with("all ok: 3 files"), "{}", lines[3]);
+    assert!(lines[3].contains("max |Δobs|"));
+}
+
+#[test]
+fn check_parity_fails_on_a_mismatch() {
+    let text = std::fs::read_to_string(parity("MountainCar-v0.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["episodes"][0]["steps"][3]["reward"] = serde_json::json!(-2.0);
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("MountainCar-v0.json");
+    std::fs::write(&bad, v.to_string()).unwrap();
+    let o = trustrl(&["check-parity", bad.to_str().unwrap()]);
+    assert_eq!(o.code, 1, "{}", o.stdout);
+    assert!(o.stdout.contains("FAIL") && o.stdout.contains("step 3: reward"), "{}", o.stdout);
+    assert!(o.stdout.lines().last().unwrap().starts_with("MISMATCH"));
+}
+
+#[test]
+fn bench_env_prints_json_with_steps_per_s() {
+    let o = trustrl(&["bench", "env", "CartPole-v1", "--steps", "20000", "--json"]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let v: serde_json::Value = serde_json::from_str(o.stdout.trim()).unwrap();
+    assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["steps"], 20000);
+    let o = trustrl(&["bench", "env", "Pendulum-v1", "--envs", "4", "--threads", "2", "--steps", "20000", "--json"]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let v: serde_json::Value = serde_json::from_str(o.stdout.trim()).unwrap();
+    assert_eq!((v["envs"].as_u64(), v["threads"].as_u64()), (Some(4), Some(2)));
+}
+
+#[test]
+fn bad_arguments_give_one_line_and_exit_2() {
+    for args in [
+        &["bench", "env", "CartPole-v9"][..],
+        &["bench", "env", "CartPole-v1", "--envs", "0"],
+        &["bench", "env", "CartPole-v1", "--stepz", "3"],
+        &["bench", "env", "CartPole-v1", "--steps", "many"],
+        &["check-parity", "/no/such/file.json"],
+        &["check-parity"],
+        &["frobnicate"],
+    ] {
+        let o = trustrl(args);
+        assert_eq!(o.code, 2, "{args:?}: {}{}", o.stdout, o.stderr);
+        assert_eq!(o.stderr.trim().lines().count(), 1, "{args:?}: {}", o.stderr);
+    }
+    let o = trustrl(&["bench", "env", "CartPole-v9"]);
+    assert!(o.stderr.contains("CartPole-v9") && o.stderr.contains("CartPole-v1"), "{}", o.stderr);
+}
+
+#[test]
+fn help_is_available_for_each_command() {
+    for args in [&["--help"][..], &["envs", "--help"], &["check-parity", "--help"], &["bench", "env", "--help"]] {
+        let o = trustrl(args);
+        assert_eq!(o.code, 0, "{args:?}");
+        assert!(o.stdout.contains("Usage"), "{args:?}: {}", o.stdout);
+    }
+}
