@@ -69,6 +69,21 @@ impl<O> Step<O> {
     }
 }
 
+impl<O: Observation> Step<O> {
+    /// Writes the observation into `obs` and returns the rest.
+    #[inline]
+    pub fn into_flat(self, obs: &mut [f32]) -> Transition {
+        self.obs.write_flat(obs);
+        Transition {
+            reward: self.reward,
+            cost: self.cost,
+            terminated: self.terminated,
+            truncated: self.truncated,
+            info: self.info,
+        }
+    }
+}
+
 /// An observation type: it can be written into a flat `f32` buffer.
 pub trait Observation: Clone + Debug + Send + 'static {
     /// Writes the observation into `out` (`out.len()` is the space's flat dimension).
@@ -296,28 +311,12 @@ impl<E: Env + Clone + 'static> DynEnv for Dyn<E> {
     #[inline]
     fn step_into(&mut self, action: ActionRef<'_>, obs: &mut [f32]) -> Result<Transition> {
         let a = E::Act::from_ref(action)?;
-        let s = self.0.step(&a)?;
-        s.obs.write_flat(obs);
-        Ok(Transition {
-            reward: s.reward,
-            cost: s.cost,
-            terminated: s.terminated,
-            truncated: s.truncated,
-            info: s.info,
-        })
+        Ok(self.0.step(&a)?.into_flat(obs))
     }
     #[inline]
     fn step_random_into(&mut self, obs: &mut [f32]) -> Result<Transition> {
         let a = self.0.sample_action();
-        let s = self.0.step(&a)?;
-        s.obs.write_flat(obs);
-        Ok(Transition {
-            reward: s.reward,
-            cost: s.cost,
-            terminated: s.terminated,
-            truncated: s.truncated,
-            info: s.info,
-        })
+        Ok(self.0.step(&a)?.into_flat(obs))
     }
     fn param_specs(&self) -> &'static [crate::ParamSpec] {
         self.0.params().specs()

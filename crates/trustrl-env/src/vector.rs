@@ -394,6 +394,7 @@ impl<E: DynEnv> Chunk<E> {
                 Cmd::Reset(seed) => Act::Reset(seed),
                 Cmd::StepDiscrete => Act::Do(ActionRef::Discrete(disc[j])),
                 Cmd::StepContinuous => Act::Do(ActionRef::Continuous(&cont[j * act_dim..(j + 1) * act_dim])),
+                // (`Rollout` is dispatched to `Chunk::rollout` and never reaches here.)
                 Cmd::StepRandom | Cmd::Rollout => Act::Random,
             };
             self.step_one(j, act, mode, out)?;
@@ -401,7 +402,7 @@ impl<E: DynEnv> Chunk<E> {
         Ok(())
     }
 
-    /// Collects `roll.steps` steps of every copy with `policy` (roll is sized for this chunk).
+    /// Collects `b.steps` steps of every copy of the chunk with `policy`, into the chunk's block `b`.
     fn rollout(
         &mut self,
         policy: &dyn VecPolicy,
@@ -531,6 +532,8 @@ struct Worker<E> {
 const SPINS_BEFORE_PARK: u32 = 1 << 14;
 
 fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autoreset) {
+    // Re-allocate the per-copy buffers from this thread, so that they share no cache line with
+    // another thread's (written every step, false sharing would cost more than the work).
     if let Ok(mut st) = shared.state.lock() {
         let st = &mut *st;
         st.chunk.needs_reset = st.chunk.needs_reset.clone();

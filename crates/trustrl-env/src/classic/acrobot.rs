@@ -2,7 +2,7 @@
 //! (Sutton 1996; dynamics from Sutton & Barto, "book" variant). Port of Gymnasium 1.4.0 `acrobot.py`,
 //! including its fixed-step RK4 integrator over one `dt`.
 
-use super::{state_array, uniform};
+use super::{reseed, uniform};
 use crate::env::{check_discrete, Phase};
 use crate::{physical_params, BoxSpace, Discrete, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -132,16 +132,10 @@ impl Env for Acrobot {
     type Act = usize;
     type Params = AcrobotParams;
 
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
+    common_env_methods!(AcrobotParams, [f32; 6], usize);
+
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 6]>> {
-        if let Some(s) = seed {
-            self.rng = EnvRng::seed_from_u64(s);
-        }
+        reseed(&mut self.rng, seed);
         // Gymnasium samples in float64 and casts the state to float32.
         for v in &mut self.state {
             *v = uniform(&mut self.rng, -0.1, 0.1) as f32 as f64;
@@ -169,26 +163,5 @@ impl Env for Acrobot {
         self.phase = Phase::after(terminated);
         let reward = if terminated { 0.0 } else { -1.0 };
         Ok(Step { obs: self.obs(), reward, cost: 0.0, terminated, truncated: false, info: Info::default() })
-    }
-
-    fn params(&self) -> &AcrobotParams {
-        &self.params
-    }
-    fn params_mut(&mut self) -> &mut AcrobotParams {
-        &mut self.params
-    }
-    fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
-    }
-    fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        self.state = state_array(state)?;
-        self.phase = Phase::Running;
-        Ok(())
-    }
-    fn observe(&self) -> Option<[f32; 6]> {
-        (self.phase != Phase::Fresh).then(|| self.obs())
-    }
-    fn sample_action(&mut self) -> usize {
-        crate::Action::sample(&self.action_space, &mut self.rng)
     }
 }

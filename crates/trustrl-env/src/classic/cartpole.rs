@@ -1,7 +1,7 @@
 //! CartPole-v1: a pole on a cart, pushed left or right (Barto, Sutton & Anderson 1983).
 //! Port of Gymnasium 1.4.0 `cartpole.py` (Euler integrator, reward 1 per step including the last).
 
-use super::{state_array, uniform};
+use super::{reseed, uniform};
 use crate::env::{check_discrete, Phase};
 use crate::{physical_params, BoxSpace, Discrete, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -69,17 +69,10 @@ impl Env for CartPole {
     type Act = usize;
     type Params = CartPoleParams;
 
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
+    common_env_methods!(CartPoleParams, [f32; 4], usize);
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 4]>> {
-        if let Some(s) = seed {
-            self.rng = EnvRng::seed_from_u64(s);
-        }
+        reseed(&mut self.rng, seed);
         for v in &mut self.state {
             *v = uniform(&mut self.rng, -0.05, 0.05);
         }
@@ -112,26 +105,5 @@ impl Env for CartPole {
         let terminated = x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD;
         self.phase = Phase::after(terminated);
         Ok(Step { obs: self.obs(), reward: 1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })
-    }
-
-    fn params(&self) -> &CartPoleParams {
-        &self.params
-    }
-    fn params_mut(&mut self) -> &mut CartPoleParams {
-        &mut self.params
-    }
-    fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
-    }
-    fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        self.state = state_array(state)?;
-        self.phase = Phase::Running;
-        Ok(())
-    }
-    fn observe(&self) -> Option<[f32; 4]> {
-        (self.phase != Phase::Fresh).then(|| self.obs())
-    }
-    fn sample_action(&mut self) -> usize {
-        crate::Action::sample(&self.action_space, &mut self.rng)
     }
 }

@@ -7,7 +7,7 @@
 //! float32, the dtype of the action space, as the reference episodes were recorded with.
 
 use super::mountain_car::{MAX_POSITION, MIN_POSITION};
-use super::{state_array, uniform};
+use super::{reseed, state_array, uniform};
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -122,16 +122,10 @@ impl Env for MountainCarContinuous {
     type Act = [f32; 1];
     type Params = MountainCarContinuousParams;
 
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
+    common_env_methods!(MountainCarContinuousParams, [f32; 2], [f32; 1]; custom set_state);
+
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 2]>> {
-        if let Some(s) = seed {
-            self.rng = EnvRng::seed_from_u64(s);
-        }
+        reseed(&mut self.rng, seed);
         self.state = [uniform(&mut self.rng, -0.6, -0.4), 0.0];
         self.single = false;
         self.phase = Phase::Running;
@@ -188,26 +182,11 @@ impl Env for MountainCarContinuous {
         Ok(Step { obs: self.obs(), reward, cost: 0.0, terminated, truncated: false, info: Info::default() })
     }
 
-    fn params(&self) -> &MountainCarContinuousParams {
-        &self.params
-    }
-    fn params_mut(&mut self) -> &mut MountainCarContinuousParams {
-        &mut self.params
-    }
-    fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
-    }
     /// A restored state is treated as `float64`, as after Gymnasium's `reset`.
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
         self.state = state_array(state)?;
         self.single = false;
         self.phase = Phase::Running;
         Ok(())
-    }
-    fn observe(&self) -> Option<[f32; 2]> {
-        (self.phase != Phase::Fresh).then(|| self.obs())
-    }
-    fn sample_action(&mut self) -> [f32; 1] {
-        crate::Action::sample(&self.action_space, &mut self.rng)
     }
 }

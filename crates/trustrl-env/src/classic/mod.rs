@@ -3,12 +3,6 @@
 //! order (no fused multiply-add), libm's `sin`/`cos`. Replaying Gymnasium's recorded episodes from
 //! their initial states reproduces every observation (see `tests/parity.rs`).
 
-mod acrobot;
-mod cartpole;
-mod continuous_mountain_car;
-mod mountain_car;
-mod pendulum;
-
 pub use acrobot::{Acrobot, AcrobotParams};
 pub use cartpole::{CartPole, CartPoleParams};
 pub use continuous_mountain_car::{MountainCarContinuous, MountainCarContinuousParams};
@@ -16,7 +10,50 @@ pub use mountain_car::{MountainCar, MountainCarParams};
 pub use pendulum::{Pendulum, PendulumParams};
 
 use crate::{EnvError, EnvRng, Result};
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+
+/// `reset(Some(seed))` reseeds the environment's RNG; `None` continues it.
+pub(crate) fn reseed(rng: &mut EnvRng, seed: Option<u64>) {
+    if let Some(s) = seed {
+        *rng = EnvRng::seed_from_u64(s);
+    }
+}
+
+/// The [`crate::Env`] methods every classic-control environment implements alike, over its fields
+/// `params`, `state`, `phase`, `rng`, `observation_space`, `action_space` and its method `obs()`.
+macro_rules! common_env_methods {
+    ($params:ty, $obs:ty, $act:ty) => {
+        common_env_methods!($params, $obs, $act; custom set_state);
+        fn set_state(&mut self, state: &[f64]) -> Result<()> {
+            self.state = super::state_array(state)?;
+            self.phase = Phase::Running;
+            Ok(())
+        }
+    };
+    ($params:ty, $obs:ty, $act:ty; custom set_state) => {
+        fn observation_space(&self) -> &Space {
+            &self.observation_space
+        }
+        fn action_space(&self) -> &Space {
+            &self.action_space
+        }
+        fn params(&self) -> &$params {
+            &self.params
+        }
+        fn params_mut(&mut self) -> &mut $params {
+            &mut self.params
+        }
+        fn state(&self) -> Vec<f64> {
+            self.state.to_vec()
+        }
+        fn observe(&self) -> Option<$obs> {
+            (self.phase != Phase::Fresh).then(|| self.obs())
+        }
+        fn sample_action(&mut self) -> $act {
+            crate::Action::sample(&self.action_space, &mut self.rng)
+        }
+    };
+}
 
 /// NumPy's `Generator.uniform(low, high)`: `low + (high - low) * U[0, 1)`.
 pub(crate) fn uniform(rng: &mut EnvRng, low: f64, high: f64) -> f64 {
@@ -32,3 +69,9 @@ pub(crate) fn state_array<const N: usize>(state: &[f64]) -> Result<[f64; N]> {
     }
     Ok(s)
 }
+
+mod acrobot;
+mod cartpole;
+mod continuous_mountain_car;
+mod mountain_car;
+mod pendulum;

@@ -1,7 +1,7 @@
 //! MountainCar-v0: drive an under-powered car up a hill (Moore 1990).
 //! Port of Gymnasium 1.4.0 `mountain_car.py`.
 
-use super::{state_array, uniform};
+use super::{reseed, uniform};
 use crate::env::{check_discrete, Phase};
 use crate::{physical_params, BoxSpace, Discrete, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -65,16 +65,10 @@ impl Env for MountainCar {
     type Act = usize;
     type Params = MountainCarParams;
 
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
+    common_env_methods!(MountainCarParams, [f32; 2], usize);
+
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 2]>> {
-        if let Some(s) = seed {
-            self.rng = EnvRng::seed_from_u64(s);
-        }
+        reseed(&mut self.rng, seed);
         self.state = [uniform(&mut self.rng, -0.6, -0.4), 0.0];
         self.phase = Phase::Running;
         Ok(Reset { obs: self.obs(), info: Info::default() })
@@ -97,26 +91,5 @@ impl Env for MountainCar {
         self.state = [position, velocity];
         self.phase = Phase::after(terminated);
         Ok(Step { obs: self.obs(), reward: -1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })
-    }
-
-    fn params(&self) -> &MountainCarParams {
-        &self.params
-    }
-    fn params_mut(&mut self) -> &mut MountainCarParams {
-        &mut self.params
-    }
-    fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
-    }
-    fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        self.state = state_array(state)?;
-        self.phase = Phase::Running;
-        Ok(())
-    }
-    fn observe(&self) -> Option<[f32; 2]> {
-        (self.phase != Phase::Fresh).then(|| self.obs())
-    }
-    fn sample_action(&mut self) -> usize {
-        crate::Action::sample(&self.action_space, &mut self.rng)
     }
 }

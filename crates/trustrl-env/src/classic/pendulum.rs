@@ -1,7 +1,7 @@
 //! Pendulum-v1: swing up an inverted pendulum with bounded torque.
 //! Port of Gymnasium 1.4.0 `pendulum.py`; never terminates (the time limit truncates at 200 steps).
 
-use super::{state_array, uniform};
+use super::{reseed, uniform};
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -71,16 +71,10 @@ impl Env for Pendulum {
     type Act = [f32; 1];
     type Params = PendulumParams;
 
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
+    common_env_methods!(PendulumParams, [f32; 3], [f32; 1]);
+
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 3]>> {
-        if let Some(s) = seed {
-            self.rng = EnvRng::seed_from_u64(s);
-        }
+        reseed(&mut self.rng, seed);
         self.state = [uniform(&mut self.rng, -PI, PI), uniform(&mut self.rng, -1.0, 1.0)];
         self.phase = Phase::Running;
         Ok(Reset { obs: self.obs(), info: Info::default() })
@@ -113,28 +107,8 @@ impl Env for Pendulum {
         })
     }
 
-    fn params(&self) -> &PendulumParams {
-        &self.params
-    }
-    fn params_mut(&mut self) -> &mut PendulumParams {
-        &mut self.params
-    }
     fn params_changed(&mut self) {
         let t = self.params.max_torque as f32;
         self.action_space = Space::Box(BoxSpace::uniform(1, -t, t));
-    }
-    fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
-    }
-    fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        self.state = state_array(state)?;
-        self.phase = Phase::Running;
-        Ok(())
-    }
-    fn observe(&self) -> Option<[f32; 3]> {
-        (self.phase != Phase::Fresh).then(|| self.obs())
-    }
-    fn sample_action(&mut self) -> [f32; 1] {
-        crate::Action::sample(&self.action_space, &mut self.rng)
     }
 }

@@ -122,9 +122,7 @@ impl<M: TabularModel> Env for Tabular<M> {
         &self.action_space
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<usize>> {
-        if let Some(seed) = seed {
-            self.rng = EnvRng::seed_from_u64(seed);
-        }
+        crate::classic::reseed(&mut self.rng, seed);
         self.s = categorical_sample(self.table.isd.iter().copied(), &mut self.rng);
         self.phase = Phase::Running;
         let info = Info { prob: Some(1.0), action_mask: self.model.action_mask(self.s), ..Info::default() };

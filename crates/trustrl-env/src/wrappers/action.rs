@@ -34,13 +34,7 @@ impl<E: Env> Wrapper for ClipAction<E>
 where
     E::Act: AsMut<[f32]> + AsRef<[f32]>,
 {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn wrapped_action_space(&self) -> &Space {
         &self.space
     }
@@ -80,13 +74,7 @@ impl<E: Env> Wrapper for RescaleAction<E>
 where
     E::Act: AsMut<[f32]> + AsRef<[f32]>,
 {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn wrapped_action_space(&self) -> &Space {
         &self.space
     }

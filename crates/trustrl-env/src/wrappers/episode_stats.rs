@@ -34,13 +34,7 @@ impl<E: Env> EpisodeStats<E> {
 }
 
 impl<E: Env> Wrapper for EpisodeStats<E> {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn on_reset(&mut self, seed: Option<u64>) -> Result<Reset<ObsOf<Self>>> {
         self.current = EpisodeSummary::default();
         self.env.reset(seed)

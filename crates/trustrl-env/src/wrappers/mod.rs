@@ -29,17 +29,31 @@
 //! # Ok::<(), trustrl_env::EnvError>(())
 //! ```
 
-mod action;
-mod episode_stats;
-mod normalize;
-mod time_limit;
-
 pub use action::{ClipAction, RescaleAction};
 pub use episode_stats::EpisodeStats;
 pub use normalize::{NormalizeObservation, NormalizeReward, ObsNormStats, RunningMeanStd};
 pub use time_limit::TimeLimit;
 
 use crate::{Env, Reset, Result, Space, Step};
+
+/// Implements [`Wrapper`]'s `Inner`, `inner` and `inner_mut` for a wrapper whose inner environment
+/// is the field `env` of type `E`.
+macro_rules! inner_env {
+    () => {
+        type Inner = E;
+        fn inner(&self) -> &E {
+            &self.env
+        }
+        fn inner_mut(&mut self) -> &mut E {
+            &mut self.env
+        }
+    };
+}
+
+mod action;
+mod episode_stats;
+mod normalize;
+mod time_limit;
 
 /// Observation type of a wrapper's inner environment.
 pub type ObsOf<W> = <<W as Wrapper>::Inner as Env>::Obs;

@@ -114,13 +114,7 @@ impl<E: Env> Wrapper for NormalizeObservation<E>
 where
     E::Obs: AsMut<[f32]> + AsRef<[f32]>,
 {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn wrapped_observation_space(&self) -> &Space {
         &self.space
     }
@@ -177,13 +171,7 @@ impl<E: Env> NormalizeReward<E> {
 }
 
 impl<E: Env> Wrapper for NormalizeReward<E> {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn on_step(&mut self, action: &ActOf<Self>) -> Result<Step<ObsOf<Self>>> {
         let mut s = self.env.step(action)?;
         let not_term = if s.terminated { 0.0 } else { 1.0 };

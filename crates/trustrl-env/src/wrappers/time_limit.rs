@@ -25,13 +25,7 @@ impl<E: Env> TimeLimit<E> {
 }
 
 impl<E: Env> Wrapper for TimeLimit<E> {
-    type Inner = E;
-    fn inner(&self) -> &E {
-        &self.env
-    }
-    fn inner_mut(&mut self) -> &mut E {
-        &mut self.env
-    }
+    inner_env!();
     fn on_reset(&mut self, seed: Option<u64>) -> Result<Reset<ObsOf<Self>>> {
         let r = self.env.reset(seed)?;
         self.elapsed = 0;
