@@ -2,7 +2,7 @@
 //! (Sutton 1996; dynamics from Sutton & Barto, "book" variant). Port of Gymnasium 1.4.0 `acrobot.py`,
 //! including its fixed-step RK4 integrator over one `dt`.
 
-use super::{reseed, uniform};
+use super::{py_sq, reseed, uniform};
 use crate::env::{check_discrete, Phase};
 use crate::{physical_params, BoxSpace, Discrete, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -100,15 +100,15 @@ impl Acrobot {
             (p.link_mass_1, p.link_mass_2, p.link_length_1, p.link_com_pos_1, p.link_com_pos_2);
         let (i1, i2, g) = (p.link_moi, p.link_moi, p.gravity);
         let [theta1, theta2, dtheta1, dtheta2] = *s;
-        let d1 = m1 * (lc1 * lc1) + m2 * ((l1 * l1) + (lc2 * lc2) + 2.0 * l1 * lc2 * theta2.cos()) + i1 + i2;
-        let d2 = m2 * ((lc2 * lc2) + l1 * lc2 * theta2.cos()) + i2;
+        let d1 = m1 * py_sq(lc1) + m2 * (py_sq(l1) + py_sq(lc2) + 2.0 * l1 * lc2 * theta2.cos()) + i1 + i2;
+        let d2 = m2 * (py_sq(lc2) + l1 * lc2 * theta2.cos()) + i2;
         let phi2 = m2 * lc2 * g * (theta1 + theta2 - PI / 2.0).cos();
-        let phi1 = -m2 * l1 * lc2 * (dtheta2 * dtheta2) * theta2.sin()
+        let phi1 = -m2 * l1 * lc2 * py_sq(dtheta2) * theta2.sin()
             - 2.0 * m2 * l1 * lc2 * dtheta2 * dtheta1 * theta2.sin()
             + (m1 * lc1 + m2 * l1) * g * (theta1 - PI / 2.0).cos()
             + phi2;
-        let ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * (dtheta1 * dtheta1) * theta2.sin() - phi2)
-            / (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
+        let ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * py_sq(dtheta1) * theta2.sin() - phi2)
+            / (m2 * py_sq(lc2) + i2 - py_sq(d2) / d1);
         let ddtheta1 = -(d2 * ddtheta2 + phi1) / d1;
         [dtheta1, dtheta2, ddtheta1, ddtheta2]
     }

@@ -7,7 +7,7 @@
 //! float32, the dtype of the action space, as the reference episodes were recorded with.
 
 use super::mountain_car::{MAX_POSITION, MIN_POSITION};
-use super::{reseed, state_array, uniform};
+use super::{py_sq, reseed, state_array, uniform};
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -174,8 +174,8 @@ impl Env for MountainCarContinuous {
         }
         let terminated = position.ge(GOAL_POSITION) && velocity.ge(p.goal_velocity);
         let mut reward = if terminated { 100.0 } else { 0.0 };
-        reward -= (a as f64).powi(2) * 0.1;
-        // Gymnasium: `self.state = np.array([position, velocity], dtype=np.float32)`.
+        reward -= py_sq(a as f64) * 0.1; // `math.pow(action[0], 2)`
+                                         // Gymnasium: `self.state = np.array([position, velocity], dtype=np.float32)`.
         self.state = [position.v as f32 as f64, velocity.v as f32 as f64];
         self.single = true;
         self.phase = Phase::after(terminated);

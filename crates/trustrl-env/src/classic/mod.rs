@@ -1,6 +1,7 @@
 //! Classic-control environments, operation-for-operation ports of Gymnasium 1.4.0's
 //! `gymnasium/envs/classic_control`: internal state in `f64`, observations in `f32`, the same formula
-//! order (no fused multiply-add), libm's `sin`/`cos`. Replaying Gymnasium's recorded episodes from
+//! order (no fused multiply-add), libm's `sin`/`cos`, and libm's `pow` wherever Gymnasium writes `x**2`
+//! (it is not always `x * x`). Replaying Gymnasium's recorded episodes from
 //! their initial states reproduces every observation (see `tests/parity.rs`).
 
 pub use acrobot::{Acrobot, AcrobotParams};
@@ -11,6 +12,14 @@ pub use pendulum::{Pendulum, PendulumParams};
 
 use crate::{EnvError, EnvRng, Result};
 use rand::{Rng, SeedableRng};
+
+/// Python's and NumPy's `x ** 2` for a float: libm's `pow(x, 2)`, which is not always the rounded
+/// product `x * x` (about 1 in 1200 values differ by an ulp). `black_box` keeps LLVM from folding the
+/// call into a multiply.
+#[inline]
+pub(crate) fn py_sq(x: f64) -> f64 {
+    x.powf(std::hint::black_box(2.0))
+}
 
 /// `reset(Some(seed))` reseeds the environment's RNG; `None` continues it.
 pub(crate) fn reseed(rng: &mut EnvRng, seed: Option<u64>) {

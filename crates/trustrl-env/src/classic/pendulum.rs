@@ -1,7 +1,7 @@
 //! Pendulum-v1: swing up an inverted pendulum with bounded torque.
 //! Port of Gymnasium 1.4.0 `pendulum.py`; never terminates (the time limit truncates at 200 steps).
 
-use super::{reseed, uniform};
+use super::{py_sq, reseed, uniform};
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
 use rand::SeedableRng;
@@ -91,8 +91,10 @@ impl Env for Pendulum {
         // in float32 (NEP 50); the terms mix into float64 only when added to the float64 state.
         let u: f32 = action[0].clamp(-p.max_torque as f32, p.max_torque as f32);
         let an = angle_normalize(th);
-        let costs = an * an + 0.1 * (thdot * thdot) + (0.001f32 * (u * u)) as f64;
-        let torque_term = ((3.0 / (m * (l * l))) as f32 * u) as f64;
+        // Gymnasium's `**2` is libm's `pow` (`powf` for the float32 action), not always `x * x`; see `py_sq`.
+        let u2 = u.powf(std::hint::black_box(2.0f32));
+        let costs = py_sq(an) + 0.1 * py_sq(thdot) + (0.001f32 * u2) as f64;
+        let torque_term = ((3.0 / (m * py_sq(l))) as f32 * u) as f64;
         let newthdot = thdot + (3.0 * g / (2.0 * l) * th.sin() + torque_term) * dt;
         let newthdot = newthdot.clamp(-p.max_speed, p.max_speed);
         let newth = th + newthdot * dt;
