@@ -84,3 +84,21 @@ mod cartpole;
 mod continuous_mountain_car;
 mod mountain_car;
 mod pendulum;
+
+#[cfg(test)]
+mod tests {
+    use super::py_sq;
+
+    /// Pinned against glibc's libm, which Gymnasium's NumPy uses on this platform.
+    #[test]
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    fn squares_follow_libm_pow_not_multiplication() {
+        // Values where CPython/NumPy's `x**2` (libm pow) and `x * x` differ by an ulp.
+        let x = 7.2249061795510094_f64;
+        assert_eq!(py_sq(x), 52.19926930331436);
+        assert_ne!(py_sq(x), x * x);
+        let u = -1.387047290802002_f32;
+        assert_eq!(u.powf(std::hint::black_box(2.0f32)), 1.9239002);
+        assert_ne!(u.powf(std::hint::black_box(2.0f32)), u * u);
+    }
+}
