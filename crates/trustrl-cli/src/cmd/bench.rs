@@ -9,6 +9,18 @@ use trustrl_env::{make, DynEnv};
 pub enum Bench {
     /// Environment stepping throughput with random actions (autoreset included).
     Env(EnvArgs),
+    /// MLP update throughput (forward, MSE, backward, Adam; one thread) next to the GEMM roofline.
+    Nn(NnArgs),
+}
+
+#[derive(clap::Args)]
+pub struct NnArgs {
+    /// Seconds to time each configuration.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -48,7 +60,46 @@ enum AutoresetArg {
 pub fn run(b: Bench) -> anyhow::Result<ExitCode> {
     match b {
         Bench::Env(a) => bench_env(a),
+        Bench::Nn(a) => bench_nn(a),
     }
+}
+
+fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
+    use trustrl_nn::bench::{gemm_gflops, update_bench};
+    use trustrl_nn::Activation::{Identity, Relu, Tanh};
+    if !(a.seconds > 0.0) {
+        return usage("--seconds must be positive");
+    }
+    let roof = gemm_gflops(256, a.seconds / 2.0);
+    let runs = [
+        update_bench("4-256-256-1 relu, batch 256", &[4, 256, 256, 1], &[Relu, Relu, Identity], 256, a.seconds),
+        update_bench("4-64-64-2 tanh, batch 64", &[4, 64, 64, 2], &[Tanh, Tanh, Identity], 64, a.seconds),
+    ];
+    if a.json {
+        let rows: Vec<_> = runs
+            .iter()
+            .map(|r| {
+                serde_json::json!({"name": r.name, "batch": r.batch, "updates_per_s": r.updates_per_s,
+                    "flops_per_update": r.flops_per_update, "gflops": r.gflops,
+                    "roofline_updates_per_s": roof * 1e9 / r.flops_per_update})
+            })
+            .collect();
+        println!("{}", serde_json::json!({"gemm_256_gflops": roof, "updates": rows}));
+    } else {
+        println!("GEMM roofline (256^3 sgemm, 1 thread): {roof:.1} GFLOP/s");
+        for r in &runs {
+            println!(
+                "{:<30} {:>9.0} updates/s  {:>6.2} MFLOP/update  {:>5.1} GFLOP/s  ({:.0}% of roofline, ceiling {:.0} updates/s)",
+                r.name,
+                r.updates_per_s,
+                r.flops_per_update / 1e6,
+                r.gflops,
+                100.0 * r.gflops / roof,
+                roof * 1e9 / r.flops_per_update
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Steps one environment with actions from its own seeded RNG, resetting when an episode ends.

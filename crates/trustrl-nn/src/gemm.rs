@@ -1,0 +1,354 @@
+//! A small packed GEMM (the BLIS design, one level of blocking) whose packing buffers are owned by
+//! the caller, so that repeated products allocate nothing after the first.
+//!
+//! `C ← A·B (+ C)` for matrices given by pointer-free slices and row/column strides, so transposes
+//! are free. A's rows are packed `MR` at a time and B's columns `NR` at a time, zero-padded, and a
+//! register-tiled micro-kernel (fused multiply-add, compiled for AVX-512 or AVX2+FMA and chosen at
+//! run time) computes each `MR × NR` tile of C.
+
+use crate::Float;
+
+/// A read-only matrix view: element `(r, c)` is `data[r * rs + c * cs]`.
+#[derive(Clone, Copy)]
+pub struct MatRef<'a, T> {
+    pub data: &'a [T],
+    pub rs: usize,
+    pub cs: usize,
+}
+
+#[cfg(test)]
+impl<T: Float> MatRef<'_, T> {
+    fn at(&self, r: usize, c: usize) -> T {
+        self.data[r * self.rs + c * self.cs]
+    }
+}
+
+/// Reusable packing buffers.
+#[derive(Debug, Clone, Default)]
+pub struct GemmScratch<T> {
+    apack: Vec<T>,
+    bpack: Vec<T>,
+}
+
+impl<T: Float> GemmScratch<T> {
+    /// Pre-sizes the buffers for products whose dimensions are at most `rows` (batch) and `width`, so
+    /// that no product allocates later.
+    pub fn reserve(&mut self, rows: usize, width: usize) {
+        let big = rows.max(width);
+        // Largest packed B: k ≤ big rows of n ≤ width padded to a multiple of 32; A: k × 8 at most.
+        self.bpack.resize(big * (width.div_ceil(32) * 32).max(32), T::ZERO);
+        self.apack.resize(big * 8, T::ZERO);
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Avx512,
+    Avx2,
+    Generic,
+}
+
+fn isa() -> Isa {
+    use std::sync::atomic::{AtomicU8, Ordering};
+    static ISA: AtomicU8 = AtomicU8::new(0);
+    match ISA.load(Ordering::Relaxed) {
+        1 => return Isa::Avx512,
+        2 => return Isa::Avx2,
+        3 => return Isa::Generic,
+        _ => {}
+    }
+    #[cfg(target_arch = "x86_64")]
+    let found = if is_x86_feature_detected!("avx512f") {
+        Isa::Avx512
+    } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        Isa::Avx2
+    } else {
+        Isa::Generic
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let found = Isa::Generic;
+    ISA.store(
+        match found {
+            Isa::Avx512 => 1,
+            Isa::Avx2 => 2,
+            Isa::Generic => 3,
+        },
+        Ordering::Relaxed,
+    );
+    found
+}
+
+/// `c[m×n] ← a[m×k]·b[k×n]`, or `+=` when `accumulate`. `c` is row-major with row stride `ldc`.
+///
+/// Panics if a view is too short for its shape (a programming error inside the engine).
+#[allow(clippy::too_many_arguments)]
+pub fn gemm<T: Float>(
+    scratch: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let fits = |v: &MatRef<'_, T>, rows: usize, cols: usize| {
+        rows == 0 || cols == 0 || (rows - 1) * v.rs + (cols - 1) * v.cs < v.data.len()
+    };
+    assert!(fits(&a, m, k) && fits(&b, k, n) && (m - 1) * ldc + n <= c.len(), "gemm: view too short");
+    #[cfg(target_arch = "x86_64")]
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+        // SAFETY: T is f32 (checked above), so these casts are identities.
+        let (s32, a32, b32, c32) = unsafe {
+            (
+                &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>),
+                MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs },
+                MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs },
+                &mut *(c as *mut [T] as *mut [f32]),
+            )
+        };
+        match isa() {
+            // SAFETY: the features were detected at run time.
+            Isa::Avx512 => unsafe { return driver_avx512(s32, m, k, n, a32, b32, c32, ldc, accumulate) },
+            Isa::Avx2 => unsafe { return driver_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate) },
+            Isa::Generic => {}
+        }
+    }
+    driver::<T, 4, 8>(scratch, m, k, n, a, b, c, ldc, accumulate, kernel_generic::<T, 4, 8>)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn driver_avx512(
+    s: &mut GemmScratch<f32>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    c: &mut [f32],
+    ldc: usize,
+    acc: bool,
+) {
+    // SAFETY: this function only runs where AVX-512F was detected.
+    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx512(k, ap, bp) })
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn driver_avx2(
+    s: &mut GemmScratch<f32>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    c: &mut [f32],
+    ldc: usize,
+    acc: bool,
+) {
+    // SAFETY: this function only runs where AVX2 and FMA were detected.
+    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx2(k, ap, bp) })
+}
+
+/// Packs `rows × cols` of `v` starting at `(r0, c0)` into `dst` as `cols` groups of `R` values
+/// (`dst[j * R + i] = v(r0 + i, c0 + j)`), zero-padding missing rows.
+#[inline(always)]
+fn pack<T: Float, const R: usize>(dst: &mut [T], v: &MatRef<'_, T>, r0: usize, rows: usize, c0: usize, cols: usize) {
+    let d = v.data;
+    for (j, group) in dst.chunks_exact_mut(R).take(cols).enumerate() {
+        let base = (c0 + j) * v.cs + r0 * v.rs;
+        for (i, x) in group.iter_mut().enumerate() {
+            *x = if i < rows { d[base + i * v.rs] } else { T::ZERO };
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn driver<T: Float, const MR: usize, const NR: usize>(
+    s: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    ldc: usize,
+    accumulate: bool,
+    kernel: impl Fn(usize, &[T], &[T]) -> [[T; NR]; MR],
+) {
+    let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
+    // Pack B: panel q holds columns q*NR.. as k groups of NR values (B transposed is packed like A).
+    let need_b = np * k * NR;
+    if s.bpack.len() < need_b {
+        s.bpack.resize(need_b, T::ZERO);
+    }
+    let bt = MatRef { data: b.data, rs: b.cs, cs: b.rs };
+    for q in 0..np {
+        pack::<T, NR>(&mut s.bpack[q * k * NR..(q + 1) * k * NR], &bt, q * NR, NR.min(n - q * NR), 0, k);
+    }
+    let need_a = k * MR;
+    if s.apack.len() < need_a {
+        s.apack.resize(need_a, T::ZERO);
+    }
+    for ib in 0..mp {
+        let rows = MR.min(m - ib * MR);
+        let ap = &mut s.apack[..k * MR];
+        pack::<T, MR>(ap, &a, ib * MR, rows, 0, k);
+        for q in 0..np {
+            let cols = NR.min(n - q * NR);
+            let tile = kernel(k, ap, &s.bpack[q * k * NR..(q + 1) * k * NR]);
+            for (r, tile_row) in tile.iter().enumerate().take(rows) {
+                let crow = &mut c[(ib * MR + r) * ldc + q * NR..][..cols];
+                if accumulate {
+                    crow.iter_mut().zip(tile_row).for_each(|(c, &t)| *c += t);
+                } else {
+                    crow.copy_from_slice(&tile_row[..cols]);
+                }
+            }
+        }
+    }
+}
+
+/// One `MR × NR` tile of `A_packed · B_packed` (portable; used for f64 and CPUs without AVX2).
+fn kernel_generic<T: Float, const MR: usize, const NR: usize>(k: usize, a: &[T], b: &[T]) -> [[T; NR]; MR] {
+    let mut acc = [[T::ZERO; NR]; MR];
+    for (ap, bp) in a.chunks_exact(MR).zip(b.chunks_exact(NR)).take(k) {
+        for (row, &x) in acc.iter_mut().zip(ap) {
+            for (c, &y) in row.iter_mut().zip(bp) {
+                *c = x.mul_add(y, *c);
+            }
+        }
+    }
+    acc
+}
+
+/// 8 × 32 f32 tile: 16 ZMM accumulators, two B loads and eight broadcasts per step of k.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn kernel_avx512(k: usize, a: &[f32], b: &[f32]) -> [[f32; 32]; 8] {
+    use std::arch::x86_64::*;
+    assert!(a.len() >= k * 8 && b.len() >= k * 32);
+    let mut c = [_mm512_setzero_ps(); 16];
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    for p in 0..k {
+        // SAFETY: bounds asserted above.
+        unsafe {
+            let b0 = _mm512_loadu_ps(pb.add(p * 32));
+            let b1 = _mm512_loadu_ps(pb.add(p * 32 + 16));
+            for r in 0..8 {
+                let x = _mm512_set1_ps(*pa.add(p * 8 + r));
+                c[2 * r] = _mm512_fmadd_ps(x, b0, c[2 * r]);
+                c[2 * r + 1] = _mm512_fmadd_ps(x, b1, c[2 * r + 1]);
+            }
+        }
+    }
+    let mut out = [[0.0f32; 32]; 8];
+    for (r, row) in out.iter_mut().enumerate() {
+        // SAFETY: each row holds 32 floats.
+        unsafe {
+            _mm512_storeu_ps(row.as_mut_ptr(), c[2 * r]);
+            _mm512_storeu_ps(row.as_mut_ptr().add(16), c[2 * r + 1]);
+        }
+    }
+    out
+}
+
+/// 6 × 16 f32 tile: 12 YMM accumulators.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn kernel_avx2(k: usize, a: &[f32], b: &[f32]) -> [[f32; 16]; 6] {
+    use std::arch::x86_64::*;
+    assert!(a.len() >= k * 6 && b.len() >= k * 16);
+    let mut c = [_mm256_setzero_ps(); 12];
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    for p in 0..k {
+        // SAFETY: bounds asserted above.
+        unsafe {
+            let b0 = _mm256_loadu_ps(pb.add(p * 16));
+            let b1 = _mm256_loadu_ps(pb.add(p * 16 + 8));
+            for r in 0..6 {
+                let x = _mm256_set1_ps(*pa.add(p * 6 + r));
+                c[2 * r] = _mm256_fmadd_ps(x, b0, c[2 * r]);
+                c[2 * r + 1] = _mm256_fmadd_ps(x, b1, c[2 * r + 1]);
+            }
+        }
+    }
+    let mut out = [[0.0f32; 16]; 6];
+    for (r, row) in out.iter_mut().enumerate() {
+        // SAFETY: each row holds 16 floats.
+        unsafe {
+            _mm256_storeu_ps(row.as_mut_ptr(), c[2 * r]);
+            _mm256_storeu_ps(row.as_mut_ptr().add(8), c[2 * r + 1]);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(m: usize, k: usize, n: usize, a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Vec<f64> {
+        let mut c = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k).map(|p| a.at(i, p) * b.at(p, j)).sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn f32_kernels_match_the_naive_product() {
+        let mut s = GemmScratch::<f32>::default();
+        for &(m, k, n) in &[(1, 1, 1), (7, 9, 33), (8, 64, 32), (13, 5, 70), (64, 4, 64), (256, 256, 1)] {
+            let av: Vec<f32> = (0..m * k).map(|i| ((i * 37) % 11) as f32 - 5.0).collect();
+            let bv: Vec<f32> = (0..k * n).map(|i| ((i * 53) % 7) as f32 - 3.0).collect();
+            let (a, b) = (MatRef { data: &av[..], rs: k, cs: 1 }, MatRef { data: &bv[..], rs: 1, cs: k });
+            let mut c = vec![0.0f32; m * n];
+            gemm(&mut s, m, k, n, a, b, &mut c, n, false);
+            for i in 0..m {
+                for j in 0..n {
+                    let want: f32 = (0..k).map(|p| av[i * k + p] * bv[j * k + p]).sum();
+                    assert_eq!(c[i * n + j], want, "{m}x{k}x{n} ({i},{j})"); // small integers: exact
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn matches_the_naive_product_for_all_shapes_and_strides() {
+        let mut s = GemmScratch::default();
+        let mut seed = 1u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+        };
+        for &(m, k, n) in &[(1, 1, 1), (3, 5, 2), (8, 4, 16), (9, 17, 33), (64, 64, 2), (5, 0, 3), (70, 3, 129)] {
+            let av: Vec<f64> = (0..m * k).map(|_| rnd()).collect();
+            let bv: Vec<f64> = (0..k * n).map(|_| rnd()).collect();
+            for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+                let a = if ta { MatRef { data: &av, rs: 1, cs: m } } else { MatRef { data: &av, rs: k, cs: 1 } };
+                let b = if tb { MatRef { data: &bv, rs: 1, cs: k } } else { MatRef { data: &bv, rs: n, cs: 1 } };
+                let want = naive(m, k, n, a, b);
+                let mut c = vec![7.0; m * n];
+                gemm(&mut s, m, k, n, a, b, &mut c, n, false);
+                for (x, y) in c.iter().zip(&want) {
+                    assert!((x - y).abs() < 1e-12, "{m}x{k}x{n} {ta}{tb}: {x} vs {y}");
+                }
+                gemm(&mut s, m, k, n, a, b, &mut c, n, true);
+                for (x, y) in c.iter().zip(&want) {
+                    assert!((x - 2.0 * y).abs() < 1e-12, "accumulate {m}x{k}x{n}");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,34 @@
+//! # trustrl-nn
+//!
+//! trustrl's small, allocation-free MLP engine. On the 64-wide networks most RL on a CPU uses, the
+//! general frameworks spend most of an update on per-op overhead; this engine is a few dense layers
+//! over a GEMM kernel with all memory allocated up front.
+//!
+//! Principal types: [`Mlp`] (layer shapes + one flat parameter vector) with [`Mlp::forward`] and
+//! [`Mlp::backward`] (parameter **and** input gradients) over a [`Workspace`] sized for a batch;
+//! [`Adam`], [`clip_grad_norm`], [`hard_update`], [`polyak_update`] over flat slices; orthogonal and
+//! PyTorch-default initialization. Generic over [`Float`] (`f32` to train, `f64` for gradient checks).
+//!
+//! GEMM: [`gemm`], our own small packed kernel. Both pure-Rust GEMM crates measured here
+//! (`matrixmultiply` 0.3, `gemm` 0.19; 69–75 GFLOP/s single-threaded on 256³ and 64³ products on this
+//! machine) allocate their packing buffers on every call, which an allocation-free update cannot
+//! have; ours keeps them in the [`Workspace`].
+
+pub mod bench;
+mod float;
+pub mod gemm;
+mod init;
+mod mlp;
+mod optim;
+
+pub use float::Float;
+pub use init::{normal, orthogonal};
+pub use mlp::{Activation, Layer, Mlp, Workspace};
+pub use optim::{clip_grad_norm, grad_norm, hard_update, polyak_update, Adam};
+
+/// Errors of the engine: shapes that do not fit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NnError {
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+}

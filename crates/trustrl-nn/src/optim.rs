@@ -1,0 +1,81 @@
+//! Optimizers and parameter utilities over flat slices: Adam (Kingma & Ba 2015), global-norm
+//! gradient clipping, hard and Polyak target updates.
+
+use crate::Float;
+
+/// Adam with bias correction, as PyTorch's `torch.optim.Adam` (eps added to the corrected √v̂).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam<T: Float> {
+    /// Learning rate, default 3e-4.
+    pub lr: f64,
+    /// First-moment decay, default 0.9.
+    pub beta1: f64,
+    /// Second-moment decay, default 0.999.
+    pub beta2: f64,
+    /// Added to √v̂, default 1e-8 (SB3's PPO uses 1e-5).
+    pub eps: f64,
+    /// First and second moment estimates.
+    pub m: Vec<T>,
+    pub v: Vec<T>,
+    /// Steps taken.
+    pub t: u64,
+}
+
+impl<T: Float> Adam<T> {
+    pub fn new(num_params: usize, lr: f64) -> Self {
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            m: vec![T::ZERO; num_params],
+            v: vec![T::ZERO; num_params],
+            t: 0,
+        }
+    }
+    /// One update `params -= lr · m̂ / (√v̂ + eps)`. Allocates nothing.
+    pub fn step(&mut self, params: &mut [T], grads: &[T]) {
+        self.t += 1;
+        let (b1, b2) = (T::from_f64(self.beta1), T::from_f64(self.beta2));
+        let (one_b1, one_b2) = (T::ONE - b1, T::ONE - b2);
+        let bc1 = 1.0 - self.beta1.powi(self.t.min(i32::MAX as u64) as i32);
+        let bc2 = 1.0 - self.beta2.powi(self.t.min(i32::MAX as u64) as i32);
+        // PyTorch's formulation: step = lr/bc1 · m / (√v/√bc2 + eps).
+        let step = T::from_f64(self.lr / bc1);
+        let inv_sqrt_bc2 = T::from_f64(1.0 / bc2.sqrt());
+        let eps = T::from_f64(self.eps);
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+            *m = b1 * *m + one_b1 * g;
+            *v = b2 * *v + one_b2 * g * g;
+            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+        }
+    }
+}
+
+/// Global L2 norm of `grads`.
+pub fn grad_norm<T: Float>(grads: &[T]) -> f64 {
+    grads.iter().map(|g| g.to_f64() * g.to_f64()).sum::<f64>().sqrt()
+}
+
+/// Scales `grads` so that their global L2 norm is at most `max_norm` (PyTorch's
+/// `clip_grad_norm_`); returns the norm before clipping.
+pub fn clip_grad_norm<T: Float>(grads: &mut [T], max_norm: f64) -> f64 {
+    let norm = grad_norm(grads);
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        let c = T::from_f64(coef);
+        grads.iter_mut().for_each(|g| *g *= c);
+    }
+    norm
+}
+
+/// `target ← source` (hard target-network update).
+pub fn hard_update<T: Float>(target: &mut [T], source: &[T]) {
+    target.copy_from_slice(source);
+}
+
+/// `target ← tau·source + (1 − tau)·target` (Polyak averaging).
+pub fn polyak_update<T: Float>(target: &mut [T], source: &[T], tau: f64) {
+    let (a, b) = (T::from_f64(tau), T::from_f64(1.0 - tau));
+    target.iter_mut().zip(source).for_each(|(t, &s)| *t = a * s + b * *t);
+}
