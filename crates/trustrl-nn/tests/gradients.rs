@@ -12,6 +12,7 @@ fn loss(net: &Mlp<f64>, x: &[f64], r: &[f64]) -> f64 {
     y.iter().zip(r).map(|(a, b)| a * b).sum()
 }
 
+#[allow(clippy::needless_range_loop)]
 fn check(sizes: &[usize], acts: &[Activation], batch: usize, seed: u64) {
     let mut rng = Rng::seed_from_u64(seed);
     let mut net = Mlp::<f64>::new(sizes, acts).unwrap();

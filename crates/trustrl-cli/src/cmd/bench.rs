@@ -67,7 +67,7 @@ pub fn run(b: Bench) -> anyhow::Result<ExitCode> {
 fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
     use trustrl_nn::bench::{gemm_gflops, update_bench};
     use trustrl_nn::Activation::{Identity, Relu, Tanh};
-    if !(a.seconds > 0.0) {
+    if a.seconds.is_nan() || a.seconds <= 0.0 {
         return usage("--seconds must be positive");
     }
     let roof = gemm_gflops(256, a.seconds / 2.0);

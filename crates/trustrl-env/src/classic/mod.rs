@@ -97,7 +97,7 @@ mod tests {
         let x = 7.2249061795510094_f64;
         assert_eq!(py_sq(x), 52.19926930331436);
         assert_ne!(py_sq(x), x * x);
-        let u = -1.387047290802002_f32;
+        let u = -1.387_047_3_f32;
         assert_eq!(u.powf(std::hint::black_box(2.0f32)), 1.9239002);
         assert_ne!(u.powf(std::hint::black_box(2.0f32)), u * u);
     }
