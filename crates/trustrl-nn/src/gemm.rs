@@ -41,7 +41,7 @@ impl<T: Float> GemmScratch<T> {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Isa {
     Avx512,
     Avx2,
@@ -93,6 +93,23 @@ pub fn gemm<T: Float>(
     ldc: usize,
     accumulate: bool,
 ) {
+    gemm_isa(isa(), scratch, m, k, n, a, b, c, ldc, accumulate)
+}
+
+/// [`gemm`] with a chosen kernel family (tests exercise each one the CPU has).
+#[allow(clippy::too_many_arguments)]
+fn gemm_isa<T: Float>(
+    isa: Isa,
+    scratch: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    ldc: usize,
+    accumulate: bool,
+) {
     if m == 0 || n == 0 {
         return;
     }
@@ -100,6 +117,18 @@ pub fn gemm<T: Float>(
         rows == 0 || cols == 0 || (rows - 1) * v.rs + (cols - 1) * v.cs < v.data.len()
     };
     assert!(fits(&a, m, k) && fits(&b, k, n) && (m - 1) * ldc + n <= c.len(), "gemm: view too short");
+    // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
+    // width 1 or 2) computing Cᵀ = Bᵀ·Aᵀ wastes far less.
+    let (mr, nr) = tile_shape::<T>(isa);
+    let padded = |m: usize, n: usize| m.div_ceil(mr) * mr * n.div_ceil(nr) * nr;
+    let (m, n, a, b, rsc, csc) = if padded(n, m) < padded(m, n) {
+        let at = MatRef { data: a.data, rs: a.cs, cs: a.rs };
+        let bt = MatRef { data: b.data, rs: b.cs, cs: b.rs };
+        (n, m, bt, at, 1, ldc)
+    } else {
+        (m, n, a, b, ldc, 1)
+    };
+    let ldc = rsc;
     #[cfg(target_arch = "x86_64")]
     if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
         // SAFETY: T is f32 (checked above), so these casts are identities.
@@ -111,14 +140,28 @@ pub fn gemm<T: Float>(
                 &mut *(c as *mut [T] as *mut [f32]),
             )
         };
-        match isa() {
-            // SAFETY: the features were detected at run time.
-            Isa::Avx512 => unsafe { return driver_avx512(s32, m, k, n, a32, b32, c32, ldc, accumulate) },
-            Isa::Avx2 => unsafe { return driver_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate) },
+        match isa {
+            // SAFETY: the features were detected at run time (`isa` comes from `isa()` or a test
+            // that checked it).
+            Isa::Avx512 => unsafe { return driver_avx512(s32, m, k, n, a32, b32, c32, ldc, accumulate, csc) },
+            Isa::Avx2 => unsafe { return driver_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate, csc) },
             Isa::Generic => {}
         }
     }
-    driver::<T, 4, 8>(scratch, m, k, n, a, b, c, ldc, accumulate, kernel_generic::<T, 4, 8>)
+    driver::<T, 4, 8>(scratch, m, k, n, a, b, c, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
+}
+
+/// The `(MR, NR)` tile of the kernel that `gemm` will use for `T`.
+fn tile_shape<T: 'static>(isa: Isa) -> (usize, usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+        match isa {
+            Isa::Avx512 => return (8, 32),
+            Isa::Avx2 => return (6, 16),
+            Isa::Generic => {}
+        }
+    }
+    (4, 8)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -134,9 +177,10 @@ unsafe fn driver_avx512(
     c: &mut [f32],
     ldc: usize,
     acc: bool,
+    csc: usize,
 ) {
     // SAFETY: this function only runs where AVX-512F was detected.
-    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx512(k, ap, bp) })
+    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx512(k, ap, bp) }, csc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -152,9 +196,10 @@ unsafe fn driver_avx2(
     c: &mut [f32],
     ldc: usize,
     acc: bool,
+    csc: usize,
 ) {
     // SAFETY: this function only runs where AVX2 and FMA were detected.
-    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx2(k, ap, bp) })
+    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx2(k, ap, bp) }, csc)
 }
 
 /// Packs `rows × cols` of `v` starting at `(r0, c0)` into `dst` as `cols` groups of `R` values
@@ -183,6 +228,7 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     ldc: usize,
     accumulate: bool,
     kernel: impl Fn(usize, &[T], &[T]) -> [[T; NR]; MR],
+    csc: usize,
 ) {
     let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
     // Pack B: panel q holds columns q*NR.. as k groups of NR values (B transposed is packed like A).
@@ -206,11 +252,19 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
             let cols = NR.min(n - q * NR);
             let tile = kernel(k, ap, &s.bpack[q * k * NR..(q + 1) * k * NR]);
             for (r, tile_row) in tile.iter().enumerate().take(rows) {
-                let crow = &mut c[(ib * MR + r) * ldc + q * NR..][..cols];
-                if accumulate {
-                    crow.iter_mut().zip(tile_row).for_each(|(c, &t)| *c += t);
+                if csc == 1 {
+                    let crow = &mut c[(ib * MR + r) * ldc + q * NR..][..cols];
+                    if accumulate {
+                        crow.iter_mut().zip(tile_row).for_each(|(c, &t)| *c += t);
+                    } else {
+                        crow.copy_from_slice(&tile_row[..cols]);
+                    }
                 } else {
-                    crow.copy_from_slice(&tile_row[..cols]);
+                    let base = (ib * MR + r) * ldc + q * NR * csc;
+                    for (j, &t) in tile_row.iter().enumerate().take(cols) {
+                        let x = &mut c[base + j * csc];
+                        *x = if accumulate { *x + t } else { t };
+                    }
                 }
             }
         }
@@ -306,19 +360,40 @@ mod tests {
         c
     }
 
+    fn available() -> Vec<Isa> {
+        let mut v = vec![Isa::Generic];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                v.push(Isa::Avx2);
+            }
+            if is_x86_feature_detected!("avx512f") {
+                v.push(Isa::Avx512);
+            }
+        }
+        v
+    }
+
     #[test]
     fn f32_kernels_match_the_naive_product() {
+        for isa in available() {
+            f32_kernel_matches(isa);
+        }
+    }
+
+    fn f32_kernel_matches(isa: Isa) {
         let mut s = GemmScratch::<f32>::default();
         for &(m, k, n) in &[(1, 1, 1), (7, 9, 33), (8, 64, 32), (13, 5, 70), (64, 4, 64), (256, 256, 1)] {
             let av: Vec<f32> = (0..m * k).map(|i| ((i * 37) % 11) as f32 - 5.0).collect();
             let bv: Vec<f32> = (0..k * n).map(|i| ((i * 53) % 7) as f32 - 3.0).collect();
             let (a, b) = (MatRef { data: &av[..], rs: k, cs: 1 }, MatRef { data: &bv[..], rs: 1, cs: k });
             let mut c = vec![0.0f32; m * n];
-            gemm(&mut s, m, k, n, a, b, &mut c, n, false);
+            gemm_isa(isa, &mut s, m, k, n, a, b, &mut c, n, false);
             for i in 0..m {
                 for j in 0..n {
                     let want: f32 = (0..k).map(|p| av[i * k + p] * bv[j * k + p]).sum();
-                    assert_eq!(c[i * n + j], want, "{m}x{k}x{n} ({i},{j})"); // small integers: exact
+                    assert_eq!(c[i * n + j], want, "{isa:?} {m}x{k}x{n} ({i},{j})");
+                    // small integers: exact
                 }
             }
         }
