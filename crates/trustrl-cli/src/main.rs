@@ -42,6 +42,8 @@ enum Command {
     Envs(cmd::envs::Args),
     /// Replay Gymnasium reference files (episodes or toy-text tables) and compare.
     CheckParity(cmd::parity::Args),
+    /// Train an agent from a TOML config; writes a run folder (config, metrics.csv, summary.json).
+    Train(cmd::train::Args),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(cmd::bench::Bench),
@@ -74,6 +76,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Envs(a) => cmd::envs::run(a),
         Command::CheckParity(a) => cmd::parity::run(a),
+        Command::Train(a) => cmd::train::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     };
     match result {

@@ -106,3 +106,48 @@ fn help_is_available_for_each_command() {
         assert!(o.stdout.contains("Usage"), "{args:?}: {}", o.stdout);
     }
 }
+
+#[test]
+fn train_rejects_a_config_typo_with_the_key_and_exit_2() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "env = \"CartPole-v1\"\nalgo = \"ppo\"\ntotal_timesteps = 1000\n[ppo]\nn_step = 8\n").unwrap();
+    let o = trustrl(&["train", cfg.to_str().unwrap()]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(o.stderr.contains("n_step") && o.stderr.trim().lines().count() == 1, "{}", o.stderr);
+    let o = trustrl(&["train", cfg.to_str().unwrap(), "--set", "ppo.gamma=2"]);
+    assert_eq!(o.code, 2);
+}
+
+#[test]
+fn train_writes_a_run_folder_with_a_summary() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-run-{}", std::process::id()));
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/ppo-cartpole.toml");
+    let o = trustrl(&[
+        "train",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "total_timesteps=2048",
+        "--set",
+        "eval_episodes=2",
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "eval_mean_return",
+        "eval_std_return",
+        "eval_mean_cost",
+        "eval_episodes",
+        "env_steps",
+        "wall_clock_s",
+        "steps_per_s",
+    ] {
+        assert!(s.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(s["env_steps"], 2048);
+    let _ = std::fs::remove_dir_all(&dir);
+}

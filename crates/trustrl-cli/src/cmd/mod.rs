@@ -1,6 +1,7 @@
 pub mod bench;
 pub mod envs;
 pub mod parity;
+pub mod train;
 
 use trustrl_env::EnvError;
 

@@ -1,0 +1,86 @@
+use crate::usage;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use trustrl_learn::config::TrainConfig;
+use trustrl_learn::LearnError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Training config (TOML), e.g. configs/ppo-cartpole.toml.
+    config: PathBuf,
+    /// Seed (overrides the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Run folder; default runs/<config name>-s<seed>.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a config key, e.g. --set ppo.n_envs=4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let text = match std::fs::read_to_string(&a.config) {
+        Ok(t) => t,
+        Err(e) => return usage(format!("cannot read {}: {e}", a.config.display())),
+    };
+    let mut overrides = a.set.clone();
+    if let Some(s) = a.seed {
+        overrides.push(format!("seed={s}"));
+    }
+    let cfg = match TrainConfig::from_toml(&text, &overrides) {
+        Ok(c) => c,
+        Err(e) => return usage(format!("{}: {}", a.config.display(), e.to_string().replace('\n', " "))),
+    };
+    let stem = a.config.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
+    let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)));
+    let total = cfg.total_timesteps;
+    // A live progress line on a terminal; elsewhere a line every tenth of the run.
+    let tty = std::io::stderr().is_terminal();
+    let (mut recent, mut next_report, mut last_draw) =
+        (std::collections::VecDeque::new(), total / 10, std::time::Instant::now());
+    let summary = trustrl_learn::run::train(&cfg, &out, |s, sps| {
+        if !s.episode_return.is_nan() {
+            recent.push_back(s.episode_return);
+            if recent.len() > 20 {
+                recent.pop_front();
+            }
+        }
+        let ret = if recent.is_empty() { f64::NAN } else { recent.iter().sum::<f64>() / recent.len() as f64 };
+        let eta = (total.saturating_sub(s.timesteps)) as f64 / sps.max(1.0);
+        let line = format!(
+            "{:>9}/{} steps  {:>8.0} steps/s  recent return {:>7.1}  ETA {:>5.1} s",
+            s.timesteps, total, sps, ret, eta
+        );
+        if tty && last_draw.elapsed().as_millis() >= 100 {
+            eprint!("\r{line}   ");
+            let _ = std::io::stderr().flush();
+            last_draw = std::time::Instant::now();
+        } else if !tty && s.timesteps >= next_report {
+            eprintln!("{line}");
+            next_report += total / 10;
+        }
+    })
+    .map_err(|e| match e {
+        LearnError::Config(m) => anyhow::Error::new(crate::UsageError(m)),
+        other => other.into(),
+    })?;
+    if tty {
+        eprintln!();
+    }
+    println!(
+        "{} {} seed {}: eval return {:.1} ± {:.1} over {} episodes; {} steps in {:.2} s ({:.0} steps/s); run folder {}",
+        summary.algo,
+        summary.env,
+        summary.seed,
+        summary.eval_mean_return,
+        summary.eval_std_return,
+        summary.eval_episodes,
+        summary.env_steps,
+        summary.wall_clock_s,
+        summary.steps_per_s,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

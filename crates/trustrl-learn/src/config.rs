@@ -1,0 +1,112 @@
+//! Training configuration: TOML parsed into typed structs; unknown keys are errors that name them.
+
+use crate::ppo::PpoConfig;
+use crate::LearnError;
+use serde::{Deserialize, Serialize};
+
+/// The algorithms `trustrl train` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    Ppo,
+}
+
+fn default_eval_episodes() -> usize {
+    10
+}
+
+/// A training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Environment ID (see `trustrl envs`).
+    pub env: String,
+    /// Algorithm.
+    pub algo: Algo,
+    /// Environment steps to train for.
+    pub total_timesteps: u64,
+    /// Seed of the environments, initialization and sampling; default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Deterministic evaluation episodes at the end of training; default 10.
+    #[serde(default = "default_eval_episodes")]
+    pub eval_episodes: usize,
+    /// PPO hyperparameters (when `algo = "ppo"`).
+    #[serde(default)]
+    pub ppo: PpoConfig,
+}
+
+impl TrainConfig {
+    /// Parses TOML, applying `overrides` (`key=value`, dotted keys, TOML values) first.
+    pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self, LearnError> {
+        let mut value: toml::Table = text.parse().map_err(|e: toml::de::Error| LearnError::Config(e.to_string()))?;
+        for o in overrides {
+            let (key, raw) =
+                o.split_once('=').ok_or_else(|| LearnError::Config(format!("override `{o}` is not key=value")))?;
+            let parsed: toml::Value = match format!("v = {raw}").parse::<toml::Table>() {
+                Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+                Err(_) => toml::Value::String(raw.to_string()),
+            };
+            let mut table = &mut value;
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            for part in &parts[..parts.len() - 1] {
+                table = table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .ok_or_else(|| LearnError::Config(format!("override `{key}`: `{part}` is not a table")))?;
+            }
+            table.insert(parts[parts.len() - 1].to_string(), parsed);
+        }
+        let cfg: TrainConfig = value.try_into().map_err(|e: toml::de::Error| LearnError::Config(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), LearnError> {
+        if self.total_timesteps == 0 {
+            return Err(LearnError::Config("total_timesteps must be at least 1".into()));
+        }
+        trustrl_env::spec(&self.env)?;
+        match self.algo {
+            Algo::Ppo => self.ppo.validate(),
+        }
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = "env = \"CartPole-v1\"\nalgo = \"ppo\"\ntotal_timesteps = 1000\n";
+
+    #[test]
+    fn a_typo_names_the_key() {
+        let e = TrainConfig::from_toml(&format!("{BASE}[ppo]\nn_step = 32\n"), &[]).unwrap_err();
+        assert!(e.to_string().contains("n_step") && e.to_string().contains("n_steps"), "{e}");
+        let e = TrainConfig::from_toml(&format!("{BASE}total_timestep = 3\n"), &[]).unwrap_err();
+        assert!(e.to_string().contains("total_timestep"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_value_is_a_clear_error() {
+        let e = TrainConfig::from_toml(&format!("{BASE}[ppo]\ngamma = 1.5\n"), &[]).unwrap_err();
+        assert!(e.to_string().contains("ppo.gamma"), "{e}");
+        let e = TrainConfig::from_toml(&format!("{BASE}[ppo]\nn_steps = \"many\"\n"), &[]).unwrap_err();
+        assert!(e.to_string().contains("n_steps"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("CartPole-v1", "CartPole-v7"), &[]).unwrap_err();
+        assert!(e.to_string().contains("CartPole-v7"), "{e}");
+    }
+
+    #[test]
+    fn overrides_and_defaults() {
+        let c = TrainConfig::from_toml(BASE, &["ppo.n_envs=4".into(), "seed=9".into()]).unwrap();
+        assert_eq!((c.ppo.n_envs, c.seed, c.eval_episodes, c.ppo.n_steps), (4, 9, 10, 2048));
+        let round = TrainConfig::from_toml(&c.to_toml(), &[]).unwrap();
+        assert_eq!(round, c, "the resolved config written to a run folder parses back");
+    }
+}

@@ -1,0 +1,28 @@
+//! # trustrl-learn
+//!
+//! Learning on top of [`trustrl_env`] (environments) and [`trustrl_nn`] (networks). Data flows one
+//! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
+//!
+//! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`];
+//! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
+//! (`config.toml`, `metrics.csv`, `summary.json`). Building blocks: [`gae::gae`],
+//! [`distributions::Categorical`].
+
+pub mod config;
+pub mod distributions;
+pub mod gae;
+pub mod ppo;
+pub mod run;
+
+/// Errors of the learning layer.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnError {
+    #[error("config: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Env(#[from] trustrl_env::EnvError),
+    #[error(transparent)]
+    Nn(#[from] trustrl_nn::NnError),
+    #[error("io: {0}")]
+    Io(String),
+}

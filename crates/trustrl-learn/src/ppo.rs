@@ -1,0 +1,446 @@
+//! Proximal Policy Optimization (Schulman et al. 2017, "Proximal Policy Optimization Algorithms"),
+//! for discrete actions, following Stable-Baselines3's PPO and CleanRL's `ppo.py`: vectorized
+//! rollouts, GAE, clipped surrogate objective, optional value clipping, per-minibatch advantage
+//! normalization, entropy bonus, minibatch epochs, optional target-KL early stop, linear annealing of
+//! learning rate and clip range, separate actor and critic MLPs with orthogonal initialization.
+//!
+//! Truncated episodes are bootstrapped (`r += γ·V(final_obs)`), terminated ones are not.
+
+use crate::distributions::Categorical;
+use crate::gae::gae;
+use crate::LearnError;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
+use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_nn::{Activation, Adam, Mlp, Workspace};
+
+/// How a hyperparameter changes over training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Schedule {
+    /// Fixed.
+    #[default]
+    Constant,
+    /// Linearly from its value to 0 over training (SB3 zoo's `lin_X`).
+    Linear,
+}
+
+impl Schedule {
+    fn at(self, value: f64, progress_remaining: f64) -> f64 {
+        match self {
+            Schedule::Constant => value,
+            Schedule::Linear => value * progress_remaining,
+        }
+    }
+}
+
+/// PPO hyperparameters. Defaults are Stable-Baselines3's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Environment copies stepped in parallel; default 1.
+    pub n_envs: usize,
+    /// Steps per copy per rollout; default 2048.
+    pub n_steps: usize,
+    /// Minibatch size; default 64.
+    pub batch_size: usize,
+    /// Passes over each rollout; default 10.
+    pub n_epochs: usize,
+    /// Discount factor; default 0.99.
+    pub gamma: f64,
+    /// GAE λ; default 0.95.
+    pub gae_lambda: f64,
+    /// Adam learning rate; default 3e-4.
+    pub learning_rate: f64,
+    /// Learning-rate schedule; default constant.
+    pub learning_rate_schedule: Schedule,
+    /// Adam epsilon; default 1e-5 (SB3's PPO).
+    pub adam_eps: f64,
+    /// Clip range ε of the surrogate objective; default 0.2.
+    pub clip_range: f64,
+    /// Clip-range schedule; default constant.
+    pub clip_range_schedule: Schedule,
+    /// Clip range of the value update around the old values; default none.
+    pub clip_range_vf: Option<f64>,
+    /// Entropy bonus coefficient; default 0.
+    pub ent_coef: f64,
+    /// Value-loss coefficient; default 0.5.
+    pub vf_coef: f64,
+    /// Global gradient-norm clip; default 0.5.
+    pub max_grad_norm: f64,
+    /// Normalize advantages per minibatch; default true.
+    pub normalize_advantage: bool,
+    /// Stop an update's epochs early when the approximate KL exceeds 1.5× this; default none.
+    pub target_kl: Option<f64>,
+    /// Hidden layer widths of both actor and critic (tanh); default [64, 64].
+    pub hidden: Vec<usize>,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            n_envs: 1,
+            n_steps: 2048,
+            batch_size: 64,
+            n_epochs: 10,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            learning_rate: 3e-4,
+            learning_rate_schedule: Schedule::Constant,
+            adam_eps: 1e-5,
+            clip_range: 0.2,
+            clip_range_schedule: Schedule::Constant,
+            clip_range_vf: None,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            normalize_advantage: true,
+            target_kl: None,
+            hidden: vec![64, 64],
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Checks values that would make training meaningless.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |key: &str, why: &str| Err(LearnError::Config(format!("ppo.{key}: {why}")));
+        if self.n_envs == 0 {
+            return bad("n_envs", "must be at least 1");
+        }
+        if self.n_steps == 0 {
+            return bad("n_steps", "must be at least 1");
+        }
+        if self.batch_size == 0 || self.batch_size > self.n_envs * self.n_steps {
+            return bad("batch_size", "must be between 1 and n_envs × n_steps");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad("gae_lambda", "must be in [0, 1]");
+        }
+        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+            return bad("learning_rate", "must be positive");
+        }
+        if self.clip_range.is_nan() || self.clip_range <= 0.0 {
+            return bad("clip_range", "must be positive");
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "widths must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// Diagnostics of one PPO iteration (CleanRL's names).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PpoStats {
+    pub timesteps: u64,
+    pub iteration: usize,
+    pub learning_rate: f64,
+    pub clip_range: f64,
+    pub pg_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_frac: f64,
+    pub explained_variance: f64,
+    /// Mean return of the episodes finished in this rollout (NaN if none).
+    pub episode_return: f64,
+    pub episode_cost: f64,
+    pub episodes: usize,
+}
+
+/// A PPO agent: actor (logits) and critic (value) MLPs with their optimizers.
+pub struct Ppo {
+    pub cfg: PpoConfig,
+    pub actor: Mlp<f32>,
+    pub critic: Mlp<f32>,
+    adam_actor: Adam<f32>,
+    adam_critic: Adam<f32>,
+    obs_dim: usize,
+    n_actions: usize,
+    rng: rand_pcg::Pcg64Mcg,
+}
+
+fn mlp(sizes: &[usize], last_gain: f64, rng: &mut rand_pcg::Pcg64Mcg) -> Mlp<f32> {
+    let mut acts = vec![Activation::Tanh; sizes.len() - 2];
+    acts.push(Activation::Identity);
+    let mut net = Mlp::new(sizes, &acts).expect("valid sizes");
+    let mut gains = vec![std::f64::consts::SQRT_2; sizes.len() - 2];
+    gains.push(last_gain);
+    net.init_orthogonal(&gains, rng);
+    net
+}
+
+impl Ppo {
+    pub fn new(cfg: PpoConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let sizes = |out: usize| [vec![obs_dim], cfg.hidden.clone(), vec![out]].concat();
+        // SB3's gains: policy head 0.01, value head 1.
+        let actor = mlp(&sizes(n_actions), 0.01, &mut rng);
+        let critic = mlp(&sizes(1), 1.0, &mut rng);
+        let mut adam_actor = Adam::new(actor.num_params(), cfg.learning_rate);
+        let mut adam_critic = Adam::new(critic.num_params(), cfg.learning_rate);
+        adam_actor.eps = cfg.adam_eps;
+        adam_critic.eps = cfg.adam_eps;
+        Ok(Ppo { cfg, actor, critic, adam_actor, adam_critic, obs_dim, n_actions, rng })
+    }
+
+    /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
+    pub fn learn(
+        &mut self,
+        env_id: &str,
+        total_timesteps: u64,
+        seed: u64,
+        mut on_iteration: impl FnMut(&PpoStats),
+    ) -> Result<(), LearnError> {
+        let c = self.cfg.clone();
+        let (n, t_max, d) = (c.n_envs, c.n_steps, self.obs_dim);
+        let mut venv = VecEnv::from_fn(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 }, |_| make(env_id))?;
+        if venv.action_space().as_discrete().map(|s| s.n) != Some(self.n_actions) || venv.obs_dim() != d {
+            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+        }
+        venv.reset(Some(seed))?;
+        let m = n * t_max;
+        let (mut obs, mut actions) = (vec![0.0f32; m * d], vec![0usize; m]);
+        let (mut logp_old, mut values, mut rewards) = (vec![0.0f32; m], vec![0.0f32; m], vec![0.0f32; m]);
+        let (mut dones, mut adv, mut ret) = (vec![false; m], vec![0.0f32; m], vec![0.0f32; m]);
+        let mut ws_a = self.actor.workspace(n.max(c.batch_size));
+        let mut ws_c = self.critic.workspace(n.max(c.batch_size));
+        let mut lp = vec![0.0f32; self.n_actions];
+        let (mut ep_ret, mut ep_cost) = (vec![0.0f64; n], vec![0.0f64; n]);
+        let iterations = (total_timesteps / m as u64).max(1);
+        let mut timesteps = 0u64;
+        for iteration in 1..=iterations {
+            // ---- rollout ----
+            let mut finished: Vec<(f64, f64)> = Vec::new();
+            for t in 0..t_max {
+                let rows = &mut obs[t * n * d..(t + 1) * n * d];
+                rows.copy_from_slice(venv.obs());
+                let logits = self.actor.forward(&mut ws_a, rows)?;
+                for i in 0..n {
+                    Categorical::log_probs(&logits[i * self.n_actions..(i + 1) * self.n_actions], &mut lp);
+                    let a = Categorical::sample(&lp, &mut self.rng);
+                    actions[t * n + i] = a;
+                    logp_old[t * n + i] = lp[a];
+                }
+                let v = self.critic.forward(&mut ws_c, rows)?;
+                values[t * n..(t + 1) * n].copy_from_slice(v);
+                venv.step(VecActions::Discrete(&actions[t * n..(t + 1) * n]))?;
+                for i in 0..n {
+                    let k = t * n + i;
+                    rewards[k] = venv.rewards()[i] as f32;
+                    dones[k] = venv.terminated()[i] || venv.truncated()[i];
+                    ep_ret[i] += venv.rewards()[i];
+                    ep_cost[i] += venv.costs()[i];
+                    if venv.truncated()[i] && !venv.terminated()[i] {
+                        if let Some(fo) = venv.final_obs(i) {
+                            let fo = fo.to_vec();
+                            let v_final = self.critic.forward(&mut ws_c, &fo)?[0];
+                            rewards[k] += c.gamma as f32 * v_final;
+                        }
+                    }
+                    if dones[k] {
+                        finished.push((ep_ret[i], ep_cost[i]));
+                        ep_ret[i] = 0.0;
+                        ep_cost[i] = 0.0;
+                    }
+                }
+            }
+            timesteps += m as u64;
+            let last_values = self.critic.forward(&mut ws_c, venv.obs())?.to_vec();
+            gae(&rewards, &values, &dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut adv, &mut ret);
+
+            // ---- update ----
+            let progress_remaining = 1.0 - (timesteps - m as u64) as f64 / total_timesteps as f64;
+            let lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
+            let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
+            self.adam_actor.lr = lr;
+            self.adam_critic.lr = lr;
+            let mut stats = self.update(&obs, &actions, &logp_old, &values, &adv, &ret, clip, &mut ws_a, &mut ws_c)?;
+            stats.timesteps = timesteps;
+            stats.iteration = iteration as usize;
+            stats.learning_rate = lr;
+            stats.clip_range = clip as f64;
+            stats.explained_variance = explained_variance(&values, &ret);
+            stats.episodes = finished.len();
+            let k = finished.len().max(1) as f64;
+            stats.episode_return =
+                if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
+            stats.episode_cost =
+                if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
+            on_iteration(&stats);
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn update(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        logp_old: &[f32],
+        values_old: &[f32],
+        adv: &[f32],
+        ret: &[f32],
+        clip: f32,
+        ws_a: &mut Workspace<f32>,
+        ws_c: &mut Workspace<f32>,
+    ) -> Result<PpoStats, LearnError> {
+        let c = self.cfg.clone();
+        let (m, d, na, b) = (actions.len(), self.obs_dim, self.n_actions, c.batch_size);
+        let mut idx: Vec<usize> = (0..m).collect();
+        let (mut mb_obs, mut mb_adv) = (vec![0.0f32; b * d], vec![0.0f32; b]);
+        let mut dlogits = vec![0.0f32; b * na];
+        let mut dv = vec![0.0f32; b];
+        let mut g_actor = vec![0.0f32; self.actor.num_params()];
+        let mut g_critic = vec![0.0f32; self.critic.num_params()];
+        let mut lp = vec![0.0f32; na];
+        let mut s = PpoStats::default();
+        let mut count = 0.0;
+        'epochs: for _ in 0..c.n_epochs {
+            idx.shuffle(&mut self.rng);
+            for chunk in idx.chunks(b) {
+                let bs = chunk.len();
+                for (j, &k) in chunk.iter().enumerate() {
+                    mb_obs[j * d..(j + 1) * d].copy_from_slice(&obs[k * d..(k + 1) * d]);
+                    mb_adv[j] = adv[k];
+                }
+                if c.normalize_advantage && bs > 1 {
+                    let mean = mb_adv[..bs].iter().sum::<f32>() / bs as f32;
+                    let var = mb_adv[..bs].iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (bs - 1) as f32;
+                    let std = var.sqrt() + 1e-8;
+                    mb_adv[..bs].iter_mut().for_each(|a| *a = (*a - mean) / std);
+                }
+                // Policy: clipped surrogate and entropy.
+                let logits = self.actor.forward(ws_a, &mb_obs[..bs * d])?;
+                dlogits[..bs * na].fill(0.0);
+                let (mut pg, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+                for (j, &k) in chunk.iter().enumerate() {
+                    Categorical::log_probs(&logits[j * na..(j + 1) * na], &mut lp);
+                    let log_ratio = lp[actions[k]] - logp_old[k];
+                    let ratio = log_ratio.exp();
+                    let a = mb_adv[j];
+                    let (l1, l2) = (-a * ratio, -a * ratio.clamp(1.0 - clip, 1.0 + clip));
+                    pg += l1.max(l2) as f64;
+                    // The unclipped term is active unless clipping binds.
+                    let active = l1 >= l2 || (1.0 - clip..=1.0 + clip).contains(&ratio);
+                    let coef_logp = if active { -a * ratio / bs as f32 } else { 0.0 };
+                    let h = Categorical::entropy(&lp);
+                    ent += h as f64;
+                    kl += ((ratio - 1.0) - log_ratio) as f64;
+                    clipped += f64::from(u8::from((ratio - 1.0).abs() > clip));
+                    // loss = pg − ent_coef·H  ⇒ ∂loss/∂z = coef_logp·∂logp/∂z − ent_coef/bs·∂H/∂z
+                    Categorical::backward(
+                        &lp,
+                        actions[k],
+                        coef_logp,
+                        -(c.ent_coef as f32) / bs as f32,
+                        &mut dlogits[j * na..(j + 1) * na],
+                    );
+                }
+                self.actor.backward(ws_a, &dlogits[..bs * na], Some(&mut g_actor), None)?;
+                // Value: MSE to the returns, optionally clipped around the old values.
+                let v = self.critic.forward(ws_c, &mb_obs[..bs * d])?;
+                let mut vloss = 0.0f64;
+                for (j, &k) in chunk.iter().enumerate() {
+                    let (vp, r) = match c.clip_range_vf {
+                        Some(cv) => {
+                            let cv = cv as f32;
+                            (values_old[k] + (v[j] - values_old[k]).clamp(-cv, cv), ret[k])
+                        }
+                        None => (v[j], ret[k]),
+                    };
+                    vloss += ((vp - r) as f64).powi(2);
+                    let inside = c.clip_range_vf.is_none_or(|cv| (v[j] - values_old[k]).abs() <= cv as f32);
+                    dv[j] = if inside { c.vf_coef as f32 * 2.0 * (vp - r) / bs as f32 } else { 0.0 };
+                }
+                self.critic.backward(ws_c, &dv[..bs], Some(&mut g_critic), None)?;
+                // One global norm over both networks, as SB3 clips all policy parameters together.
+                let norm = (trustrl_nn::grad_norm(&g_actor).powi(2) + trustrl_nn::grad_norm(&g_critic).powi(2)).sqrt();
+                if norm > c.max_grad_norm {
+                    let f = (c.max_grad_norm / (norm + 1e-6)) as f32;
+                    g_actor.iter_mut().chain(g_critic.iter_mut()).for_each(|g| *g *= f);
+                }
+                self.adam_actor.step(&mut self.actor.params, &g_actor);
+                self.adam_critic.step(&mut self.critic.params, &g_critic);
+                let bsf = bs as f64;
+                s.pg_loss += pg / bsf;
+                s.value_loss += vloss / bsf;
+                s.entropy += ent / bsf;
+                s.approx_kl += kl / bsf;
+                s.clip_frac += clipped / bsf;
+                count += 1.0;
+                if let Some(tk) = c.target_kl {
+                    if kl / bsf > 1.5 * tk {
+                        break 'epochs;
+                    }
+                }
+            }
+        }
+        let n = f64::max(count, 1.0);
+        s.pg_loss /= n;
+        s.value_loss /= n;
+        s.entropy /= n;
+        s.approx_kl /= n;
+        s.clip_frac /= n;
+        Ok(s)
+    }
+
+    /// The deterministic action (argmax of the logits) for one observation.
+    pub fn act(&self, ws: &mut Workspace<f32>, obs: &[f32]) -> Result<usize, LearnError> {
+        Ok(Categorical::mode(self.actor.forward(ws, obs)?))
+    }
+}
+
+/// `1 − Var(returns − values) / Var(returns)`.
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    let n = returns.len() as f64;
+    let mean = |x: &mut dyn Iterator<Item = f64>| x.sum::<f64>() / n;
+    let mr = mean(&mut returns.iter().map(|&r| r as f64));
+    let var_r = mean(&mut returns.iter().map(|&r| (r as f64 - mr).powi(2)));
+    let diff: Vec<f64> = returns.iter().zip(values).map(|(&r, &v)| (r - v) as f64).collect();
+    let md = diff.iter().sum::<f64>() / n;
+    let var_d = diff.iter().map(|x| (x - md).powi(2)).sum::<f64>() / n;
+    if var_r == 0.0 {
+        f64::NAN
+    } else {
+        1.0 - var_d / var_r
+    }
+}
+
+/// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes.
+pub fn evaluate(
+    policy: &mut dyn FnMut(&[f32]) -> usize,
+    env_id: &str,
+    episodes: usize,
+    seed: u64,
+) -> Result<(f64, f64, f64), LearnError> {
+    let mut env = make(env_id)?;
+    let mut obs = vec![0.0f32; env.observation_space().flat_dim()];
+    let (mut rets, mut costs) = (Vec::new(), Vec::new());
+    for e in 0..episodes {
+        env.reset_into(Some(seed.wrapping_add(e as u64)), &mut obs)?;
+        let (mut r, mut cst) = (0.0, 0.0);
+        loop {
+            let a = policy(&obs);
+            let t = env.step_into(ActionRef::Discrete(a), &mut obs)?;
+            r += t.reward;
+            cst += t.cost;
+            if t.terminated || t.truncated {
+                break;
+            }
+        }
+        rets.push(r);
+        costs.push(cst);
+    }
+    let k = episodes.max(1) as f64;
+    let mean = rets.iter().sum::<f64>() / k;
+    let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
+    Ok((mean, std, costs.iter().sum::<f64>() / k))
+}
