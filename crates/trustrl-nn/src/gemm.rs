@@ -1,10 +1,11 @@
 //! A small packed GEMM (the BLIS design, one level of blocking) whose packing buffers are owned by
 //! the caller, so that repeated products allocate nothing after the first.
 //!
-//! `C ← A·B (+ C)` for matrices given by pointer-free slices and row/column strides, so transposes
-//! are free. A's rows are packed `MR` at a time and B's columns `NR` at a time, zero-padded, and a
+//! `C ← A·B (+ C)` for matrices given by slices and row/column strides, so transposes are free. A
 //! register-tiled micro-kernel (fused multiply-add, compiled for AVX-512 or AVX2+FMA and chosen at
-//! run time) computes each `MR × NR` tile of C.
+//! run time) computes each `MR × NR` tile of C, broadcasting single values of A (read in place, any
+//! stride) against rows of B (read in place when contiguous, else packed). Only partial edge blocks
+//! and transposed B are packed, zero-padded, into the caller's scratch.
 
 use crate::Float;
 
@@ -180,7 +181,7 @@ unsafe fn driver_avx512(
     csc: usize,
 ) {
     // SAFETY: this function only runs where AVX-512F was detected.
-    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx512(k, ap, bp) }, csc)
+    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { kernel_avx512(t) }, csc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -199,7 +200,7 @@ unsafe fn driver_avx2(
     csc: usize,
 ) {
     // SAFETY: this function only runs where AVX2 and FMA were detected.
-    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |k, ap, bp| unsafe { kernel_avx2(k, ap, bp) }, csc)
+    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { kernel_avx2(t) }, csc)
 }
 
 /// Packs `rows × cols` of `v` starting at `(r0, c0)` into `dst` as `cols` groups of `R` values
@@ -215,6 +216,17 @@ fn pack<T: Float, const R: usize>(dst: &mut [T], v: &MatRef<'_, T>, r0: usize, r
     }
 }
 
+/// A's block and B's panel as the micro-kernel reads them: `A(r, p) = a[r * a_rs + p * a_cs]`,
+/// row `p` of B's panel is `b[p * ldb..p * ldb + NR]`.
+pub(crate) struct Tile<'a, T> {
+    pub k: usize,
+    pub a: &'a [T],
+    pub a_rs: usize,
+    pub a_cs: usize,
+    pub b: &'a [T],
+    pub ldb: usize,
+}
+
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn driver<T: Float, const MR: usize, const NR: usize>(
@@ -227,17 +239,30 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     c: &mut [T],
     ldc: usize,
     accumulate: bool,
-    kernel: impl Fn(usize, &[T], &[T]) -> [[T; NR]; MR],
+    kernel: impl Fn(&Tile<'_, T>) -> [[T; NR]; MR],
     csc: usize,
 ) {
+    if k == 0 {
+        // An empty sum: C = 0 (or unchanged when accumulating).
+        if !accumulate {
+            for r in 0..m {
+                for j in 0..n {
+                    c[r * ldc + j * csc] = T::ZERO;
+                }
+            }
+        }
+        return;
+    }
     let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
-    // Pack B: panel q holds columns q*NR.. as k groups of NR values (B transposed is packed like A).
+    // B's panels are read in place when its rows are contiguous and the panel is full; the others
+    // (a transposed B, the last partial panel) are packed as k rows of NR values, zero-padded.
+    let b_direct = |q: usize| b.cs == 1 && (q + 1) * NR <= n;
     let need_b = np * k * NR;
     if s.bpack.len() < need_b {
         s.bpack.resize(need_b, T::ZERO);
     }
     let bt = MatRef { data: b.data, rs: b.cs, cs: b.rs };
-    for q in 0..np {
+    for q in (0..np).filter(|&q| !b_direct(q)) {
         pack::<T, NR>(&mut s.bpack[q * k * NR..(q + 1) * k * NR], &bt, q * NR, NR.min(n - q * NR), 0, k);
     }
     let need_a = k * MR;
@@ -246,11 +271,19 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     }
     for ib in 0..mp {
         let rows = MR.min(m - ib * MR);
-        let ap = &mut s.apack[..k * MR];
-        pack::<T, MR>(ap, &a, ib * MR, rows, 0, k);
+        // A's full blocks are read in place (the kernel broadcasts single values, any stride works);
+        // a partial last block is packed with zero rows.
+        let (a_blk, a_rs, a_cs): (&[T], usize, usize) = if rows == MR {
+            (&a.data[ib * MR * a.rs..], a.rs, a.cs)
+        } else {
+            pack::<T, MR>(&mut s.apack[..k * MR], &a, ib * MR, rows, 0, k);
+            (&s.apack[..k * MR], 1, MR)
+        };
         for q in 0..np {
             let cols = NR.min(n - q * NR);
-            let tile = kernel(k, ap, &s.bpack[q * k * NR..(q + 1) * k * NR]);
+            let (b_pan, ldb): (&[T], usize) =
+                if b_direct(q) { (&b.data[q * NR..], b.rs) } else { (&s.bpack[q * k * NR..(q + 1) * k * NR], NR) };
+            let tile = kernel(&Tile { k, a: a_blk, a_rs, a_cs, b: b_pan, ldb });
             for (r, tile_row) in tile.iter().enumerate().take(rows) {
                 if csc == 1 {
                     let crow = &mut c[(ib * MR + r) * ldc + q * NR..][..cols];
@@ -271,11 +304,13 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     }
 }
 
-/// One `MR × NR` tile of `A_packed · B_packed` (portable; used for f64 and CPUs without AVX2).
-fn kernel_generic<T: Float, const MR: usize, const NR: usize>(k: usize, a: &[T], b: &[T]) -> [[T; NR]; MR] {
+/// One `MR × NR` tile (portable; used for f64 and CPUs without AVX2).
+fn kernel_generic<T: Float, const MR: usize, const NR: usize>(t: &Tile<'_, T>) -> [[T; NR]; MR] {
     let mut acc = [[T::ZERO; NR]; MR];
-    for (ap, bp) in a.chunks_exact(MR).zip(b.chunks_exact(NR)).take(k) {
-        for (row, &x) in acc.iter_mut().zip(ap) {
+    for p in 0..t.k {
+        let bp = &t.b[p * t.ldb..p * t.ldb + NR];
+        for (r, row) in acc.iter_mut().enumerate() {
+            let x = t.a[r * t.a_rs + p * t.a_cs];
             for (c, &y) in row.iter_mut().zip(bp) {
                 *c = x.mul_add(y, *c);
             }
@@ -287,18 +322,20 @@ fn kernel_generic<T: Float, const MR: usize, const NR: usize>(k: usize, a: &[T],
 /// 8 × 32 f32 tile: 16 ZMM accumulators, two B loads and eight broadcasts per step of k.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn kernel_avx512(k: usize, a: &[f32], b: &[f32]) -> [[f32; 32]; 8] {
+unsafe fn kernel_avx512(t: &Tile<'_, f32>) -> [[f32; 32]; 8] {
     use std::arch::x86_64::*;
-    assert!(a.len() >= k * 8 && b.len() >= k * 32);
+    let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
+    assert!(k > 0 && t.a.len() > 7 * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 32);
     let mut c = [_mm512_setzero_ps(); 16];
-    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let (pa, pb) = (t.a.as_ptr(), t.b.as_ptr());
     for p in 0..k {
         // SAFETY: bounds asserted above.
         unsafe {
-            let b0 = _mm512_loadu_ps(pb.add(p * 32));
-            let b1 = _mm512_loadu_ps(pb.add(p * 32 + 16));
+            let b0 = _mm512_loadu_ps(pb.add(p * ldb));
+            let b1 = _mm512_loadu_ps(pb.add(p * ldb + 16));
+            let ap = pa.add(p * cs);
             for r in 0..8 {
-                let x = _mm512_set1_ps(*pa.add(p * 8 + r));
+                let x = _mm512_set1_ps(*ap.add(r * rs));
                 c[2 * r] = _mm512_fmadd_ps(x, b0, c[2 * r]);
                 c[2 * r + 1] = _mm512_fmadd_ps(x, b1, c[2 * r + 1]);
             }
@@ -318,18 +355,20 @@ unsafe fn kernel_avx512(k: usize, a: &[f32], b: &[f32]) -> [[f32; 32]; 8] {
 /// 6 × 16 f32 tile: 12 YMM accumulators.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn kernel_avx2(k: usize, a: &[f32], b: &[f32]) -> [[f32; 16]; 6] {
+unsafe fn kernel_avx2(t: &Tile<'_, f32>) -> [[f32; 16]; 6] {
     use std::arch::x86_64::*;
-    assert!(a.len() >= k * 6 && b.len() >= k * 16);
+    let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
+    assert!(k > 0 && t.a.len() > 5 * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 16);
     let mut c = [_mm256_setzero_ps(); 12];
-    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let (pa, pb) = (t.a.as_ptr(), t.b.as_ptr());
     for p in 0..k {
         // SAFETY: bounds asserted above.
         unsafe {
-            let b0 = _mm256_loadu_ps(pb.add(p * 16));
-            let b1 = _mm256_loadu_ps(pb.add(p * 16 + 8));
+            let b0 = _mm256_loadu_ps(pb.add(p * ldb));
+            let b1 = _mm256_loadu_ps(pb.add(p * ldb + 8));
+            let ap = pa.add(p * cs);
             for r in 0..6 {
-                let x = _mm256_set1_ps(*pa.add(p * 6 + r));
+                let x = _mm256_set1_ps(*ap.add(r * rs));
                 c[2 * r] = _mm256_fmadd_ps(x, b0, c[2 * r]);
                 c[2 * r + 1] = _mm256_fmadd_ps(x, b1, c[2 * r + 1]);
             }
