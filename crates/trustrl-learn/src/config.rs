@@ -4,11 +4,16 @@ use crate::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
-/// The algorithms `trustrl train` runs.
+/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     Ppo,
+    #[serde(rename = "q_learning")]
+    QLearning,
+    Sarsa,
+    #[serde(rename = "expected_sarsa")]
+    ExpectedSarsa,
 }
 
 fn default_eval_episodes() -> usize {
@@ -34,6 +39,9 @@ pub struct TrainConfig {
     /// PPO hyperparameters (when `algo = "ppo"`).
     #[serde(default)]
     pub ppo: PpoConfig,
+    /// Tabular hyperparameters (when `algo` is `q_learning`, `sarsa` or `expected_sarsa`).
+    #[serde(default)]
+    pub tabular: crate::tabular::TabularConfig,
 }
 
 impl TrainConfig {
@@ -70,6 +78,7 @@ impl TrainConfig {
         trustrl_env::spec(&self.env)?;
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
+            Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => self.tabular.validate(),
         }
     }
 

@@ -4,6 +4,7 @@
 //! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
 //!
 //! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`];
+//! [`tabular`] (Q-learning, SARSA, Expected SARSA);
 //! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
 //! (`config.toml`, `metrics.csv`, `summary.json`). Building blocks: [`gae::gae`],
 //! [`distributions::Categorical`].
@@ -13,6 +14,7 @@ pub mod distributions;
 pub mod gae;
 pub mod ppo;
 pub mod run;
+pub mod tabular;
 
 /// Errors of the learning layer.
 #[derive(Debug, thiserror::Error)]

@@ -28,7 +28,8 @@ pub enum Schedule {
 }
 
 impl Schedule {
-    fn at(self, value: f64, progress_remaining: f64) -> f64 {
+    /// The value at `progress_remaining` (1 at the start of training, 0 at the end).
+    pub fn at(self, value: f64, progress_remaining: f64) -> f64 {
         match self {
             Schedule::Constant => value,
             Schedule::Linear => value * progress_remaining,

@@ -2,6 +2,7 @@
 
 use crate::config::{Algo, TrainConfig};
 use crate::ppo::{evaluate, Ppo, PpoStats};
+use crate::tabular::{self, TdTarget};
 use crate::LearnError;
 use serde::Serialize;
 use std::io::Write;
@@ -37,69 +38,110 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
-/// Trains per `cfg`, writing into `out` (created if missing); `progress` sees every iteration.
-pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&PpoStats, f64)) -> Result<Summary, LearnError> {
+/// One line of progress, for any algorithm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub timesteps: u64,
+    /// Mean return of the episodes finished since the last report (NaN if none).
+    pub episode_return: f64,
+    pub steps_per_s: f64,
+}
+
+/// Trains per `cfg`, writing into `out` (created if missing): the resolved `config.toml`,
+/// `metrics.csv` and `summary.json`. `progress` is called as training goes.
+pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress)) -> Result<Summary, LearnError> {
     std::fs::create_dir_all(out).map_err(io(out))?;
     write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let metrics_path = out.join("metrics.csv");
     let mut metrics = std::io::BufWriter::new(std::fs::File::create(&metrics_path).map_err(io(&metrics_path))?);
-    writeln!(
-        metrics,
-        "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s"
-    )
-    .map_err(io(&metrics_path))?;
     let t0 = Instant::now();
-    let probe = make(&cfg.env)?;
-    let obs_dim = probe.observation_space().flat_dim();
-    let Algo::Ppo = cfg.algo;
-    let n_actions = probe
-        .action_space()
-        .as_discrete()
-        .map(|d| d.n)
-        .ok_or_else(|| LearnError::Config(format!("{}: PPO here needs a discrete action space", cfg.env)))?;
-    let mut agent = Ppo::new(cfg.ppo.clone(), obs_dim, n_actions, cfg.seed)?;
-    let mut updates = 0usize;
     let mut write_err = None;
-    agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
-        let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
-        updates = s.iteration;
-        let r = writeln!(
-            metrics,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.timesteps,
-            s.iteration,
-            s.episode_return,
-            s.episode_cost,
-            s.episodes,
-            s.learning_rate,
-            s.clip_range,
-            s.pg_loss,
-            s.value_loss,
-            s.entropy,
-            s.approx_kl,
-            s.clip_frac,
-            s.explained_variance,
-            sps
-        );
-        if let Err(e) = r {
+    let mut line = |m: &mut dyn Write, text: String| {
+        if let Err(e) = writeln!(m, "{text}") {
             write_err.get_or_insert(e);
         }
-        progress(s, sps);
-    })?;
+    };
+    let (eval, env_steps, updates, train_s) = match cfg.algo {
+        Algo::Ppo => {
+            line(
+                &mut metrics,
+                "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s".into(),
+            );
+            let probe = make(&cfg.env)?;
+            let obs_dim = probe.observation_space().flat_dim();
+            let n_actions =
+                probe.action_space().as_discrete().map(|d| d.n).ok_or_else(|| {
+                    LearnError::Config(format!("{}: PPO here needs a discrete action space", cfg.env))
+                })?;
+            let mut agent = Ppo::new(cfg.ppo.clone(), obs_dim, n_actions, cfg.seed)?;
+            let mut iterations = 0usize;
+            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s: &PpoStats| {
+                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
+                iterations = s.iteration;
+                line(
+                    &mut metrics,
+                    format!(
+                        "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                        s.timesteps,
+                        s.iteration,
+                        s.episode_return,
+                        s.episode_cost,
+                        s.episodes,
+                        s.learning_rate,
+                        s.clip_range,
+                        s.pg_loss,
+                        s.value_loss,
+                        s.entropy,
+                        s.approx_kl,
+                        s.clip_frac,
+                        s.explained_variance,
+                        sps
+                    ),
+                );
+                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
+            })?;
+            let train_s = t0.elapsed().as_secs_f64();
+            let batch = cfg.ppo.n_envs * cfg.ppo.n_steps;
+            let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
+            let mut ws = agent.actor.workspace(1);
+            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
+            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            (eval, env_steps, iterations * cfg.ppo.n_epochs * batch.div_ceil(cfg.ppo.batch_size), train_s)
+        }
+        Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {
+            let target = match cfg.algo {
+                Algo::QLearning => TdTarget::QLearning,
+                Algo::Sarsa => TdTarget::Sarsa,
+                _ => TdTarget::ExpectedSarsa,
+            };
+            line(&mut metrics, "episode,timesteps,episode_return,episode_cost,length,epsilon,alpha".into());
+            let mut steps = 0;
+            let table = tabular::train(target, &cfg.tabular, &cfg.env, cfg.total_timesteps, cfg.seed, |e| {
+                steps = e.timesteps;
+                line(
+                    &mut metrics,
+                    format!(
+                        "{},{},{},{},{},{},{}",
+                        e.episode, e.timesteps, e.ret, e.cost, e.length, e.epsilon, e.alpha
+                    ),
+                );
+                let sps = e.timesteps as f64 / t0.elapsed().as_secs_f64();
+                progress(&Progress { timesteps: e.timesteps, episode_return: e.ret, steps_per_s: sps });
+            })?;
+            let train_s = t0.elapsed().as_secs_f64();
+            let mut policy = |obs: &[f32]| table.greedy(obs[0] as usize);
+            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            (eval, steps, steps as usize, train_s)
+        }
+    };
     if let Some(e) = write_err {
         return Err(io(&metrics_path)(e));
     }
     metrics.flush().map_err(io(&metrics_path))?;
-    let train_s = t0.elapsed().as_secs_f64();
-    let env_steps = (cfg.total_timesteps / (cfg.ppo.n_envs * cfg.ppo.n_steps) as u64).max(1)
-        * (cfg.ppo.n_envs * cfg.ppo.n_steps) as u64;
-    let mut ws = agent.actor.workspace(1);
-    let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
-    // Evaluation episodes are seeded apart from training's.
-    let (mean, std, cost) = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+    let (mean, std, cost) = eval;
     let summary = Summary {
         env: cfg.env.clone(),
-        algo: "ppo".into(),
+        algo: toml::Value::try_from(cfg.algo).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
         seed: cfg.seed,
         eval_mean_return: mean,
         eval_std_return: std,
@@ -109,7 +151,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&PpoStats, 
         wall_clock_s: t0.elapsed().as_secs_f64(),
         train_wall_clock_s: train_s,
         steps_per_s: env_steps as f64 / train_s,
-        updates: updates * cfg.ppo.n_epochs * (cfg.ppo.n_envs * cfg.ppo.n_steps).div_ceil(cfg.ppo.batch_size),
+        updates,
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

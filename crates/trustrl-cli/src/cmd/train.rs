@@ -40,7 +40,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let tty = std::io::stderr().is_terminal();
     let (mut recent, mut next_report, mut last_draw) =
         (std::collections::VecDeque::new(), total / 10, std::time::Instant::now());
-    let summary = trustrl_learn::run::train(&cfg, &out, |s, sps| {
+    let summary = trustrl_learn::run::train(&cfg, &out, |s| {
+        let sps = s.steps_per_s;
         if !s.episode_return.is_nan() {
             recent.push_back(s.episode_return);
             if recent.len() > 20 {

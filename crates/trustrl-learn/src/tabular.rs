@@ -1,0 +1,181 @@
+//! Tabular TD control (Sutton & Barto 2018, ch. 6): Q-learning (Watkins 1989), SARSA and Expected
+//! SARSA, with ε-greedy behaviour and optional linear schedules for ε and the step size α.
+//!
+//! Targets bootstrap from the next state unless the step terminated; a truncated step (time limit)
+//! still bootstraps, since the state it reached has value.
+
+use crate::ppo::Schedule;
+use crate::LearnError;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use trustrl_env::{make, ActionRef, DynEnv};
+
+/// Which TD control target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TdTarget {
+    /// `r + γ max_a Q(s', a)`.
+    QLearning,
+    /// `r + γ Q(s', a')` with `a'` the action actually taken next.
+    Sarsa,
+    /// `r + γ Σ_a π(a|s') Q(s', a)` under the ε-greedy policy.
+    ExpectedSarsa,
+}
+
+/// Hyperparameters of the tabular methods (defaults: Sutton & Barto's Example 6.6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TabularConfig {
+    /// Step size α; default 0.5.
+    pub alpha: f64,
+    /// α schedule; default constant.
+    pub alpha_schedule: Schedule,
+    /// Exploration rate ε of the ε-greedy behaviour policy; default 0.1.
+    pub epsilon: f64,
+    /// ε schedule; default constant.
+    pub epsilon_schedule: Schedule,
+    /// Discount factor; default 1 (undiscounted, as in the book's cliff-walking example).
+    pub gamma: f64,
+    /// Initial action values; default 0.
+    pub initial_q: f64,
+}
+
+impl Default for TabularConfig {
+    fn default() -> Self {
+        TabularConfig {
+            alpha: 0.5,
+            alpha_schedule: Schedule::Constant,
+            epsilon: 0.1,
+            epsilon_schedule: Schedule::Constant,
+            gamma: 1.0,
+            initial_q: 0.0,
+        }
+    }
+}
+
+impl TabularConfig {
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("tabular.{k}: {why}")));
+        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
+            return bad("alpha", "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.epsilon) {
+            return bad("epsilon", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        Ok(())
+    }
+}
+
+/// One finished training episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeLog {
+    pub episode: usize,
+    pub timesteps: u64,
+    pub ret: f64,
+    pub cost: f64,
+    pub length: usize,
+    pub epsilon: f64,
+    pub alpha: f64,
+}
+
+/// A Q-table over a discrete-observation, discrete-action environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QTable {
+    pub n_states: usize,
+    pub n_actions: usize,
+    pub q: Vec<f64>,
+}
+
+impl QTable {
+    fn row(&self, s: usize) -> &[f64] {
+        &self.q[s * self.n_actions..(s + 1) * self.n_actions]
+    }
+    /// The greedy action (ties: the first).
+    pub fn greedy(&self, s: usize) -> usize {
+        let row = self.row(s);
+        (0..self.n_actions).fold(0, |b, a| if row[a] > row[b] { a } else { b })
+    }
+    fn epsilon_greedy<R: Rng>(&self, s: usize, eps: f64, rng: &mut R) -> usize {
+        if rng.random::<f64>() < eps {
+            rng.random_range(0..self.n_actions)
+        } else {
+            self.greedy(s)
+        }
+    }
+    fn expected(&self, s: usize, eps: f64) -> f64 {
+        let row = self.row(s);
+        let g = self.greedy(s);
+        let uniform = eps / self.n_actions as f64;
+        row.iter().enumerate().map(|(a, &q)| q * (uniform + if a == g { 1.0 - eps } else { 0.0 })).sum()
+    }
+}
+
+fn index(obs: &[f32]) -> usize {
+    obs[0] as usize
+}
+
+/// Trains for `total_timesteps` environment steps; `on_episode` sees every finished episode.
+pub fn train(
+    target: TdTarget,
+    cfg: &TabularConfig,
+    env_id: &str,
+    total_timesteps: u64,
+    seed: u64,
+    mut on_episode: impl FnMut(&EpisodeLog),
+) -> Result<QTable, LearnError> {
+    cfg.validate()?;
+    let mut env = make(env_id)?;
+    let n_states =
+        env.observation_space().as_discrete().map(|d| d.n).ok_or_else(|| {
+            LearnError::Config(format!("{env_id}: tabular methods need a discrete observation space"))
+        })?;
+    let n_actions = env
+        .action_space()
+        .as_discrete()
+        .map(|d| d.n)
+        .ok_or_else(|| LearnError::Config(format!("{env_id}: tabular methods need a discrete action space")))?;
+    let mut table = QTable { n_states, n_actions, q: vec![cfg.initial_q; n_states * n_actions] };
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x7AB1E);
+    let mut obs = [0.0f32];
+    let mut t = 0u64;
+    let mut episode = 0usize;
+    env.reset_into(Some(seed), &mut obs)?;
+    while t < total_timesteps {
+        let remaining = 1.0 - t as f64 / total_timesteps as f64;
+        let (eps, alpha) =
+            (cfg.epsilon_schedule.at(cfg.epsilon, remaining), cfg.alpha_schedule.at(cfg.alpha, remaining));
+        let mut s = index(&obs);
+        let mut a = table.epsilon_greedy(s, eps, &mut rng);
+        let (mut ret, mut cost, mut len) = (0.0, 0.0, 0usize);
+        loop {
+            let tr = env.step_into(ActionRef::Discrete(a), &mut obs)?;
+            t += 1;
+            len += 1;
+            ret += tr.reward;
+            cost += tr.cost;
+            let s2 = index(&obs);
+            let a2 = table.epsilon_greedy(s2, eps, &mut rng);
+            let next = if tr.terminated {
+                0.0
+            } else {
+                match target {
+                    TdTarget::QLearning => table.row(s2)[table.greedy(s2)],
+                    TdTarget::Sarsa => table.row(s2)[a2],
+                    TdTarget::ExpectedSarsa => table.expected(s2, eps),
+                }
+            };
+            let q = &mut table.q[s * n_actions + a];
+            *q += alpha * (tr.reward + cfg.gamma * next - *q);
+            if tr.terminated || tr.truncated || t >= total_timesteps {
+                break;
+            }
+            (s, a) = (s2, a2);
+        }
+        episode += 1;
+        on_episode(&EpisodeLog { episode, timesteps: t, ret, cost, length: len, epsilon: eps, alpha });
+        env.reset_into(None, &mut obs)?;
+    }
+    Ok(table)
+}
