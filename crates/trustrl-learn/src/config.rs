@@ -4,11 +4,12 @@ use crate::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
-/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
+/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     Ppo,
+    Dqn,
     #[serde(rename = "q_learning")]
     QLearning,
     Sarsa,
@@ -39,6 +40,9 @@ pub struct TrainConfig {
     /// PPO hyperparameters (when `algo = "ppo"`).
     #[serde(default)]
     pub ppo: PpoConfig,
+    /// DQN hyperparameters (when `algo = "dqn"`).
+    #[serde(default)]
+    pub dqn: crate::dqn::DqnConfig,
     /// Tabular hyperparameters (when `algo` is `q_learning`, `sarsa` or `expected_sarsa`).
     #[serde(default)]
     pub tabular: crate::tabular::TabularConfig,
@@ -78,6 +82,7 @@ impl TrainConfig {
         trustrl_env::spec(&self.env)?;
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
+            Algo::Dqn => self.dqn.validate(),
             Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => self.tabular.validate(),
         }
     }

@@ -4,13 +4,15 @@
 //! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
 //!
 //! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`];
-//! [`tabular`] (Q-learning, SARSA, Expected SARSA);
+//! [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
+//! Expected SARSA);
 //! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
 //! (`config.toml`, `metrics.csv`, `summary.json`). Building blocks: [`gae::gae`],
 //! [`distributions::Categorical`].
 
 pub mod config;
 pub mod distributions;
+pub mod dqn;
 pub mod gae;
 pub mod ppo;
 pub mod run;

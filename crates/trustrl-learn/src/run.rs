@@ -1,6 +1,7 @@
 //! A training run on disk: the resolved config, `metrics.csv` and `summary.json` in a run folder.
 
 use crate::config::{Algo, TrainConfig};
+use crate::dqn::Dqn;
 use crate::ppo::{evaluate, Ppo, PpoStats};
 use crate::tabular::{self, TdTarget};
 use crate::LearnError;
@@ -107,6 +108,35 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
             let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
             (eval, env_steps, iterations * cfg.ppo.n_epochs * batch.div_ceil(cfg.ppo.batch_size), train_s)
+        }
+        Algo::Dqn => {
+            line(&mut metrics, "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s".into());
+            let probe = make(&cfg.env)?;
+            let obs_dim = probe.observation_space().flat_dim();
+            let n_actions = probe
+                .action_space()
+                .as_discrete()
+                .map(|d| d.n)
+                .ok_or_else(|| LearnError::Config(format!("{}: DQN needs a discrete action space", cfg.env)))?;
+            let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, cfg.seed)?;
+            let mut updates = 0usize;
+            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
+                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
+                updates += s.gradient_steps;
+                line(
+                    &mut metrics,
+                    format!(
+                        "{},{},{},{},{},{},{}",
+                        s.timesteps, s.episode_return, s.episodes, s.loss, s.q_mean, s.epsilon, sps
+                    ),
+                );
+                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
+            })?;
+            let train_s = t0.elapsed().as_secs_f64();
+            let mut ws = agent.q.workspace(1);
+            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
+            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            (eval, cfg.total_timesteps, updates, train_s)
         }
         Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {
             let target = match cfg.algo {

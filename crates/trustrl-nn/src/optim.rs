@@ -44,9 +44,15 @@ impl<T: Float> Adam<T> {
         let step = T::from_f64(self.lr / bc1);
         let inv_sqrt_bc2 = T::from_f64(1.0 / bc2.sqrt());
         let eps = T::from_f64(self.eps);
+        // Moments below 1e-30 are flushed to zero: parameters whose gradients vanish (dead ReLUs)
+        // would otherwise decay into subnormal numbers, on which sqrt and division run an order of
+        // magnitude slower. The update such a moment would make is below 1e-22.
+        let tiny = T::from_f64(1e-30);
         for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            *m = b1 * *m + one_b1 * g;
-            *v = b2 * *v + one_b2 * g * g;
+            let m1 = b1 * *m + one_b1 * g;
+            let v1 = b2 * *v + one_b2 * g * g;
+            *m = if m1 < tiny && -m1 < tiny { T::ZERO } else { m1 };
+            *v = if v1 < tiny { T::ZERO } else { v1 };
             *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
         }
     }

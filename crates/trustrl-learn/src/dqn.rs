@@ -1,0 +1,335 @@
+//! Deep Q-Networks (Mnih et al. 2015, "Human-level control through deep reinforcement learning"),
+//! as Stable-Baselines3's DQN: a replay buffer of bounded size, a target network updated every
+//! `target_update_interval` environment steps (hard, or Polyak with `tau < 1`), a linear ε schedule,
+//! Huber loss, gradient-norm clipping, `train_freq` / `gradient_steps`, `learning_starts`; and the
+//! Double-DQN target (van Hasselt et al. 2016) as an option.
+//!
+//! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
+
+use crate::LearnError;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_nn::{clip_grad_norm, polyak_update, Activation, Adam, Mlp, Workspace};
+
+/// DQN hyperparameters. Defaults are Stable-Baselines3's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnConfig {
+    /// Adam learning rate; default 1e-4.
+    pub learning_rate: f64,
+    /// Replay capacity in transitions (oldest overwritten); default 1,000,000.
+    pub buffer_size: usize,
+    /// Steps of uniformly random actions before learning starts; default 100.
+    pub learning_starts: u64,
+    /// Minibatch size; default 32.
+    pub batch_size: usize,
+    /// Target update coefficient (1 = hard copy); default 1.
+    pub tau: f64,
+    /// Discount factor; default 0.99.
+    pub gamma: f64,
+    /// Environment steps between training phases; default 4.
+    pub train_freq: u64,
+    /// Gradient steps per training phase; default 1.
+    pub gradient_steps: usize,
+    /// Environment steps between target updates; default 10,000.
+    pub target_update_interval: u64,
+    /// Fraction of training over which ε decays linearly; default 0.1.
+    pub exploration_fraction: f64,
+    /// ε at the start; default 1.
+    pub exploration_initial_eps: f64,
+    /// ε after the decay; default 0.05.
+    pub exploration_final_eps: f64,
+    /// Global gradient-norm clip; default 10.
+    pub max_grad_norm: f64,
+    /// Use the Double-DQN target; default false.
+    pub double_dqn: bool,
+    /// Hidden widths of the Q-network (ReLU); default [64, 64].
+    pub hidden: Vec<usize>,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            learning_rate: 1e-4,
+            buffer_size: 1_000_000,
+            learning_starts: 100,
+            batch_size: 32,
+            tau: 1.0,
+            gamma: 0.99,
+            train_freq: 4,
+            gradient_steps: 1,
+            target_update_interval: 10_000,
+            exploration_fraction: 0.1,
+            exploration_initial_eps: 1.0,
+            exploration_final_eps: 0.05,
+            max_grad_norm: 10.0,
+            double_dqn: false,
+            hidden: vec![64, 64],
+        }
+    }
+}
+
+impl DqnConfig {
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("dqn.{k}: {why}")));
+        if self.buffer_size == 0 {
+            return bad("buffer_size", "must be at least 1");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1");
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if self.train_freq == 0 || self.target_update_interval == 0 {
+            return bad("train_freq", "train_freq and target_update_interval must be at least 1");
+        }
+        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+            return bad("learning_rate", "must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.exploration_fraction) {
+            return bad("exploration_fraction", "must be in [0, 1]");
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "widths must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// Transitions in a ring buffer of fixed capacity; memory is allocated once.
+#[derive(Debug, Clone)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<u32>,
+    rewards: Vec<f32>,
+    /// Termination only: truncated transitions are stored as not done, so they bootstrap.
+    terminated: Vec<bool>,
+}
+
+impl ReplayBuffer {
+    pub fn new(capacity: usize, obs_dim: usize) -> Self {
+        ReplayBuffer {
+            obs_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            next_obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn push(&mut self, obs: &[f32], action: usize, reward: f32, next_obs: &[f32], terminated: bool) {
+        let (i, d) = (self.next, self.obs_dim);
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+        self.actions[i] = action as u32;
+        self.rewards[i] = reward;
+        self.terminated[i] = terminated;
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+}
+
+/// A DQN agent.
+pub struct Dqn {
+    pub cfg: DqnConfig,
+    pub q: Mlp<f32>,
+    target: Mlp<f32>,
+    adam: Adam<f32>,
+    n_actions: usize,
+    obs_dim: usize,
+}
+
+/// Diagnostics of one training phase.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DqnStats {
+    pub timesteps: u64,
+    pub loss: f64,
+    pub q_mean: f64,
+    pub epsilon: f64,
+    pub episode_return: f64,
+    pub episodes: usize,
+    pub gradient_steps: usize,
+}
+
+impl Dqn {
+    pub fn new(cfg: DqnConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let sizes = [vec![obs_dim], cfg.hidden.clone(), vec![n_actions]].concat();
+        let mut acts = vec![Activation::Relu; sizes.len() - 2];
+        acts.push(Activation::Identity);
+        let mut q = Mlp::new(&sizes, &acts)?;
+        q.init_default(&mut rng); // SB3's DQN keeps PyTorch's default initialization
+        let target = q.clone();
+        let adam = Adam::new(q.num_params(), cfg.learning_rate);
+        Ok(Dqn { cfg, q, target, adam, n_actions, obs_dim })
+    }
+
+    fn epsilon(&self, t: u64, total: u64) -> f64 {
+        let c = &self.cfg;
+        let progress = t as f64 / total as f64;
+        if progress >= c.exploration_fraction {
+            c.exploration_final_eps
+        } else {
+            c.exploration_initial_eps
+                + progress / c.exploration_fraction * (c.exploration_final_eps - c.exploration_initial_eps)
+        }
+    }
+
+    /// The greedy action.
+    pub fn act(&self, ws: &mut Workspace<f32>, obs: &[f32]) -> Result<usize, LearnError> {
+        Ok(crate::distributions::Categorical::mode(self.q.forward(ws, obs)?))
+    }
+
+    /// Trains on `env_id` for `total_timesteps`; `on_train` sees every training phase.
+    pub fn learn(
+        &mut self,
+        env_id: &str,
+        total_timesteps: u64,
+        seed: u64,
+        mut on_train: impl FnMut(&DqnStats),
+    ) -> Result<(), LearnError> {
+        let c = self.cfg.clone();
+        let d = self.obs_dim;
+        let mut env = make(env_id)?;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D);
+        let mut buf = ReplayBuffer::new(c.buffer_size.min(total_timesteps as usize).max(1), d);
+        let (mut obs, mut next) = (vec![0.0f32; d], vec![0.0f32; d]);
+        env.reset_into(Some(seed), &mut obs)?;
+        let mut ws1 = self.q.workspace(1);
+        let b = c.batch_size;
+        let mut ws_q = self.q.workspace(b);
+        let mut ws_t = self.target.workspace(b);
+        let mut ws_q2 = self.q.workspace(b);
+        let (mut mb_obs, mut mb_next) = (vec![0.0f32; b * d], vec![0.0f32; b * d]);
+        let mut idx = vec![0usize; b];
+        let mut y = vec![0.0f32; b];
+        let mut dq = vec![0.0f32; b * self.n_actions];
+        let mut grads = vec![0.0f32; self.q.num_params()];
+        let (mut ep_ret, mut finished) = (0.0f64, Vec::new());
+        for t in 1..=total_timesteps {
+            let eps = self.epsilon(t - 1, total_timesteps);
+            let a = if t <= c.learning_starts || rng.random::<f64>() < eps {
+                rng.random_range(0..self.n_actions)
+            } else {
+                self.act(&mut ws1, &obs)?
+            };
+            let tr = env.step_into(ActionRef::Discrete(a), &mut next)?;
+            ep_ret += tr.reward;
+            buf.push(&obs, a, tr.reward as f32, &next, tr.terminated);
+            if tr.terminated || tr.truncated {
+                finished.push(ep_ret);
+                ep_ret = 0.0;
+                env.reset_into(None, &mut obs)?;
+            } else {
+                obs.copy_from_slice(&next);
+            }
+            if t % c.target_update_interval == 0 {
+                polyak_update(&mut self.target.params, &self.q.params, c.tau);
+            }
+            if t % c.train_freq != 0 || t <= c.learning_starts {
+                continue;
+            }
+            // ---- training phase ----
+            let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
+            for _ in 0..c.gradient_steps {
+                for (j, k) in idx.iter_mut().enumerate() {
+                    *k = rng.random_range(0..buf.len());
+                    mb_obs[j * d..(j + 1) * d].copy_from_slice(&buf.obs[*k * d..(*k + 1) * d]);
+                    mb_next[j * d..(j + 1) * d].copy_from_slice(&buf.next_obs[*k * d..(*k + 1) * d]);
+                }
+                // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
+                let q_next = self.target.forward(&mut ws_t, &mb_next)?;
+                let online_next = if c.double_dqn { Some(self.q.forward(&mut ws_q2, &mb_next)?) } else { None };
+                for (j, &k) in idx.iter().enumerate() {
+                    let row = &q_next[j * self.n_actions..(j + 1) * self.n_actions];
+                    let best = match online_next {
+                        Some(on) => {
+                            row[crate::distributions::Categorical::mode(
+                                &on[j * self.n_actions..(j + 1) * self.n_actions],
+                            )]
+                        }
+                        None => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+                    };
+                    let not_done = if buf.terminated[k] { 0.0 } else { 1.0 };
+                    y[j] = buf.rewards[k] + c.gamma as f32 * not_done * best;
+                }
+                // Huber loss on Q(s, a), mean over the batch.
+                let q_all = self.q.forward(&mut ws_q, &mb_obs)?;
+                dq.fill(0.0);
+                for (j, &k) in idx.iter().enumerate() {
+                    let a = buf.actions[k] as usize;
+                    let qv = q_all[j * self.n_actions + a];
+                    let diff = qv - y[j];
+                    q_sum += qv as f64;
+                    loss_sum += if diff.abs() <= 1.0 { 0.5 * diff * diff } else { diff.abs() - 0.5 } as f64;
+                    dq[j * self.n_actions + a] = diff.clamp(-1.0, 1.0) / b as f32;
+                }
+                self.q.backward(&mut ws_q, &dq, Some(&mut grads), None)?;
+                clip_grad_norm(&mut grads, c.max_grad_norm);
+                self.adam.step(&mut self.q.params, &grads);
+            }
+            let steps = c.gradient_steps.max(1) as f64;
+            let k = finished.len().max(1) as f64;
+            on_train(&DqnStats {
+                timesteps: t,
+                loss: loss_sum / steps / b as f64,
+                q_mean: q_sum / steps / b as f64,
+                epsilon: eps,
+                episode_return: if finished.is_empty() { f64::NAN } else { finished.iter().sum::<f64>() / k },
+                episodes: finished.len(),
+                gradient_steps: c.gradient_steps,
+            });
+            finished.clear();
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn replay_keeps_the_newest_and_truncation_is_not_done() {
+        let mut b = ReplayBuffer::new(3, 1);
+        for i in 0..5 {
+            b.push(&[i as f32], i, i as f32, &[i as f32 + 1.0], i == 4);
+        }
+        assert_eq!(b.len(), 3);
+        let mut kept: Vec<f32> = b.obs.clone();
+        kept.sort_by(f32::total_cmp);
+        assert_eq!(kept, vec![2.0, 3.0, 4.0]);
+        // Only the transition flagged terminated is stored as done.
+        assert_eq!(b.terminated.iter().filter(|&&t| t).count(), 1);
+    }
+
+    #[test]
+    fn epsilon_decays_linearly_then_stays() {
+        let cfg = DqnConfig { exploration_fraction: 0.5, exploration_final_eps: 0.1, ..Default::default() };
+        let d = Dqn::new(cfg, 2, 2, 0).unwrap();
+        assert_eq!(d.epsilon(0, 100), 1.0);
+        assert!((d.epsilon(25, 100) - 0.55).abs() < 1e-12);
+        assert_eq!(d.epsilon(50, 100), 0.1);
+        assert_eq!(d.epsilon(99, 100), 0.1);
+    }
+}
