@@ -44,6 +44,8 @@ enum Command {
     CheckParity(cmd::parity::Args),
     /// Train an agent from a TOML config; writes a run folder (config, metrics.csv, summary.json).
     Train(cmd::train::Args),
+    /// Export a run's policy (policy.json + policy.safetensors, format trustrl-policy/1).
+    Export(cmd::export::Args),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(cmd::bench::Bench),
@@ -77,6 +79,7 @@ fn main() -> ExitCode {
         Command::Envs(a) => cmd::envs::run(a),
         Command::CheckParity(a) => cmd::parity::run(a),
         Command::Train(a) => cmd::train::run(a),
+        Command::Export(a) => cmd::export::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     };
     match result {

@@ -149,5 +149,15 @@ fn train_writes_a_run_folder_with_a_summary() {
         assert!(s.get(key).is_some(), "summary.json lacks {key}");
     }
     assert_eq!(s["env_steps"], 2048);
+    let exported = dir.join("exported");
+    let o = trustrl(&["export", dir.to_str().unwrap(), "--out", exported.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(exported.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(p["format"], "trustrl-policy/1");
+    assert_eq!(p["action"]["kind"], "argmax");
+    assert!(exported.join("policy.safetensors").exists());
+    let o = trustrl(&["export", "/no/such/run", "--out", exported.to_str().unwrap()]);
+    assert_eq!(o.code, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -7,12 +7,14 @@
 //! [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
 //! Expected SARSA);
 //! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
-//! (`config.toml`, `metrics.csv`, `summary.json`). Building blocks: [`gae::gae`],
+//! (`config.toml`, `metrics.csv`, `summary.json`, and for network policies the exported
+//! `policy.json` + `policy.safetensors`, see [`export`]). Building blocks: [`gae::gae`],
 //! [`distributions::Categorical`].
 
 pub mod config;
 pub mod distributions;
 pub mod dqn;
+pub mod export;
 pub mod gae;
 pub mod ppo;
 pub mod run;

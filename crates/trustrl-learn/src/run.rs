@@ -2,6 +2,7 @@
 
 use crate::config::{Algo, TrainConfig};
 use crate::dqn::Dqn;
+use crate::export::{self, ActionHead};
 use crate::ppo::{evaluate, Ppo, PpoStats};
 use crate::tabular::{self, TdTarget};
 use crate::LearnError;
@@ -102,6 +103,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
+            export::write_policy(out, &cfg.env, &agent.actor, &ActionHead::Argmax)?;
             let batch = cfg.ppo.n_envs * cfg.ppo.n_steps;
             let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
             let mut ws = agent.actor.workspace(1);
@@ -133,6 +135,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
+            export::write_policy(out, &cfg.env, &agent.q, &ActionHead::Argmax)?;
             let mut ws = agent.q.workspace(1);
             let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
             let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
