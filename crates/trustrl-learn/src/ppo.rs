@@ -415,7 +415,12 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
     }
 }
 
-/// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes.
+/// Longest evaluation episode where the environment sets no time limit (CliffWalking-v1): a greedy
+/// policy may walk in circles forever.
+pub const EVAL_MAX_STEPS: u32 = 10_000;
+
+/// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes, each
+/// cut at the environment's time limit or [`EVAL_MAX_STEPS`].
 pub fn evaluate(
     policy: &mut dyn FnMut(&[f32]) -> usize,
     env_id: &str,
@@ -428,7 +433,8 @@ pub fn evaluate(
     for e in 0..episodes {
         env.reset_into(Some(seed.wrapping_add(e as u64)), &mut obs)?;
         let (mut r, mut cst) = (0.0, 0.0);
-        loop {
+        let limit = env.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
+        for _ in 0..limit {
             let a = policy(&obs);
             let t = env.step_into(ActionRef::Discrete(a), &mut obs)?;
             r += t.reward;
