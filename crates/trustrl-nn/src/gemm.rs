@@ -319,71 +319,67 @@ fn kernel_generic<T: Float, const MR: usize, const NR: usize>(t: &Tile<'_, T>) -
     acc
 }
 
-/// 8 × 32 f32 tile: 16 ZMM accumulators, two B loads and eight broadcasts per step of k.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn kernel_avx512(t: &Tile<'_, f32>) -> [[f32; 32]; 8] {
-    use std::arch::x86_64::*;
-    let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
-    assert!(k > 0 && t.a.len() > 7 * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 32);
-    let mut c = [_mm512_setzero_ps(); 16];
-    let (pa, pb) = (t.a.as_ptr(), t.b.as_ptr());
-    for p in 0..k {
-        // SAFETY: bounds asserted above.
-        unsafe {
-            let b0 = _mm512_loadu_ps(pb.add(p * ldb));
-            let b1 = _mm512_loadu_ps(pb.add(p * ldb + 16));
-            let ap = pa.add(p * cs);
-            for r in 0..8 {
-                let x = _mm512_set1_ps(*ap.add(r * rs));
-                c[2 * r] = _mm512_fmadd_ps(x, b0, c[2 * r]);
-                c[2 * r + 1] = _mm512_fmadd_ps(x, b1, c[2 * r + 1]);
+/// An f32 micro-kernel of `MR` rows × two vectors: `2·MR` accumulators, two B loads and `MR`
+/// broadcasts per step of k.
+macro_rules! simd_kernel {
+    ($name:ident, $feature:literal, $mr:literal, $lanes:literal, $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $store:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        unsafe fn $name(t: &Tile<'_, f32>) -> [[f32; 2 * $lanes]; $mr] {
+            use std::arch::x86_64::*;
+            let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
+            assert!(k > 0 && t.a.len() > ($mr - 1) * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 2 * $lanes);
+            let mut c = [$zero(); 2 * $mr];
+            let (pa, pb) = (t.a.as_ptr(), t.b.as_ptr());
+            for p in 0..k {
+                // SAFETY: bounds asserted above.
+                unsafe {
+                    let b0 = $load(pb.add(p * ldb));
+                    let b1 = $load(pb.add(p * ldb + $lanes));
+                    let ap = pa.add(p * cs);
+                    for r in 0..$mr {
+                        let x = $set1(*ap.add(r * rs));
+                        c[2 * r] = $fmadd(x, b0, c[2 * r]);
+                        c[2 * r + 1] = $fmadd(x, b1, c[2 * r + 1]);
+                    }
+                }
             }
+            let mut out = [[0.0f32; 2 * $lanes]; $mr];
+            for (r, row) in out.iter_mut().enumerate() {
+                // SAFETY: each row holds two vectors.
+                unsafe {
+                    $store(row.as_mut_ptr(), c[2 * r]);
+                    $store(row.as_mut_ptr().add($lanes), c[2 * r + 1]);
+                }
+            }
+            out
         }
-    }
-    let mut out = [[0.0f32; 32]; 8];
-    for (r, row) in out.iter_mut().enumerate() {
-        // SAFETY: each row holds 32 floats.
-        unsafe {
-            _mm512_storeu_ps(row.as_mut_ptr(), c[2 * r]);
-            _mm512_storeu_ps(row.as_mut_ptr().add(16), c[2 * r + 1]);
-        }
-    }
-    out
+    };
 }
 
-/// 6 × 16 f32 tile: 12 YMM accumulators.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn kernel_avx2(t: &Tile<'_, f32>) -> [[f32; 16]; 6] {
-    use std::arch::x86_64::*;
-    let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
-    assert!(k > 0 && t.a.len() > 5 * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 16);
-    let mut c = [_mm256_setzero_ps(); 12];
-    let (pa, pb) = (t.a.as_ptr(), t.b.as_ptr());
-    for p in 0..k {
-        // SAFETY: bounds asserted above.
-        unsafe {
-            let b0 = _mm256_loadu_ps(pb.add(p * ldb));
-            let b1 = _mm256_loadu_ps(pb.add(p * ldb + 8));
-            let ap = pa.add(p * cs);
-            for r in 0..6 {
-                let x = _mm256_set1_ps(*ap.add(r * rs));
-                c[2 * r] = _mm256_fmadd_ps(x, b0, c[2 * r]);
-                c[2 * r + 1] = _mm256_fmadd_ps(x, b1, c[2 * r + 1]);
-            }
-        }
-    }
-    let mut out = [[0.0f32; 16]; 6];
-    for (r, row) in out.iter_mut().enumerate() {
-        // SAFETY: each row holds 16 floats.
-        unsafe {
-            _mm256_storeu_ps(row.as_mut_ptr(), c[2 * r]);
-            _mm256_storeu_ps(row.as_mut_ptr().add(8), c[2 * r + 1]);
-        }
-    }
-    out
-}
+// 8 × 32 with 16 ZMM accumulators; 6 × 16 with 12 YMM accumulators.
+simd_kernel!(
+    kernel_avx512,
+    "avx512f",
+    8,
+    16,
+    _mm512_setzero_ps,
+    _mm512_loadu_ps,
+    _mm512_set1_ps,
+    _mm512_fmadd_ps,
+    _mm512_storeu_ps
+);
+simd_kernel!(
+    kernel_avx2,
+    "avx2,fma",
+    6,
+    8,
+    _mm256_setzero_ps,
+    _mm256_loadu_ps,
+    _mm256_set1_ps,
+    _mm256_fmadd_ps,
+    _mm256_storeu_ps
+);
 
 #[cfg(test)]
 mod tests {
