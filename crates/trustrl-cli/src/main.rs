@@ -44,6 +44,8 @@ enum Command {
     CheckParity(cmd::parity::Args),
     /// Train an agent from a TOML config; writes a run folder (config, metrics.csv, summary.json).
     Train(cmd::train::Args),
+    /// Evaluate a run's policy deterministically (mean / std of the return, mean cost).
+    Eval(cmd::eval::Args),
     /// Export a run's policy (policy.json + policy.safetensors, format trustrl-policy/1).
     Export(cmd::export::Args),
     /// Benchmarks.
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Command::Envs(a) => cmd::envs::run(a),
         Command::CheckParity(a) => cmd::parity::run(a),
         Command::Train(a) => cmd::train::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     };

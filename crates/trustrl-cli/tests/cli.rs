@@ -159,5 +159,10 @@ fn train_writes_a_run_folder_with_a_summary() {
     assert!(exported.join("policy.safetensors").exists());
     let o = trustrl(&["export", "/no/such/run", "--out", exported.to_str().unwrap()]);
     assert_eq!(o.code, 2);
+    let o = trustrl(&["eval", dir.to_str().unwrap(), "--episodes", "3", "--json"]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let e: serde_json::Value = serde_json::from_str(o.stdout.trim()).unwrap();
+    assert_eq!(e["eval_episodes"], 3);
+    assert!(e["eval_mean_return"].as_f64().unwrap() >= 1.0);
     let _ = std::fs::remove_dir_all(&dir);
 }

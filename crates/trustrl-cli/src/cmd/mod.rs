@@ -1,5 +1,6 @@
 pub mod bench;
 pub mod envs;
+pub mod eval;
 pub mod export;
 pub mod parity;
 pub mod train;

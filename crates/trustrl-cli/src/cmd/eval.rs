@@ -1,0 +1,45 @@
+use crate::usage;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use trustrl_learn::distributions::Categorical;
+use trustrl_learn::ppo::evaluate;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A run folder written by `trustrl train` (or a folder written by `trustrl export`).
+    run: PathBuf,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the first episode (episode i uses seed + i).
+    #[arg(long, default_value_t = 1_000_000)]
+    seed: u64,
+    /// Print one JSON object with the eval_* keys of summary.json.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Deterministic evaluation of a run's exported policy.
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    if !a.run.join("policy.json").exists() {
+        return usage(format!("{} holds no exported policy (policy.json)", a.run.display()));
+    }
+    let (doc, net) = trustrl_learn::export::read_policy(&a.run)?;
+    if doc["action"]["kind"] != "argmax" {
+        return usage("only discrete (argmax) policies can be evaluated so far");
+    }
+    let env = doc["env"].as_str().unwrap_or_default().to_string();
+    let mut ws = net.workspace(1);
+    let mut policy = |obs: &[f32]| net.forward(&mut ws, obs).map(Categorical::mode).unwrap_or(0);
+    let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({"env": env, "eval_mean_return": mean, "eval_std_return": std,
+                "eval_mean_cost": cost, "eval_episodes": a.episodes})
+        );
+    } else {
+        println!("{env}: return {mean:.1} ± {std:.1}, cost {cost:.2}, over {} deterministic episodes", a.episodes);
+    }
+    Ok(ExitCode::SUCCESS)
+}
