@@ -4,11 +4,12 @@ use crate::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
-/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
+/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     Ppo,
+    A2c,
     Dqn,
     #[serde(rename = "q_learning")]
     QLearning,
@@ -40,6 +41,9 @@ pub struct TrainConfig {
     /// PPO hyperparameters (when `algo = "ppo"`).
     #[serde(default)]
     pub ppo: PpoConfig,
+    /// A2C hyperparameters (when `algo = "a2c"`).
+    #[serde(default)]
+    pub a2c: crate::ppo::A2cConfig,
     /// DQN hyperparameters (when `algo = "dqn"`).
     #[serde(default)]
     pub dqn: crate::dqn::DqnConfig,
@@ -82,6 +86,7 @@ impl TrainConfig {
         trustrl_env::spec(&self.env)?;
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
+            Algo::A2c => self.a2c.to_on_policy().validate(),
             Algo::Dqn => self.dqn.validate(),
             Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => self.tabular.validate(),
         }

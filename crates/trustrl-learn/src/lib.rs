@@ -3,7 +3,8 @@
 //! Learning on top of [`trustrl_env`] (environments) and [`trustrl_nn`] (networks). Data flows one
 //! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
 //!
-//! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`];
+//! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`], which with
+//! [`ppo::A2cConfig`] also runs A2C;
 //! [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
 //! Expected SARSA);
 //! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder

@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
 use trustrl_env::{make, ActionRef, DynEnv};
-use trustrl_nn::{Activation, Adam, Mlp, Workspace};
+use trustrl_nn::{Activation, Adam, Mlp, Optimizer, RmsProp, Workspace};
 
 /// How a hyperparameter changes over training.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -37,6 +37,16 @@ impl Schedule {
     }
 }
 
+/// The optimizer of an on-policy learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimizerKind {
+    #[default]
+    Adam,
+    /// PyTorch's RMSprop (α = `rmsprop_alpha`, eps = `adam_eps`), as SB3's A2C.
+    Rmsprop,
+}
+
 /// PPO hyperparameters. Defaults are Stable-Baselines3's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -57,7 +67,7 @@ pub struct PpoConfig {
     pub learning_rate: f64,
     /// Learning-rate schedule; default constant.
     pub learning_rate_schedule: Schedule,
-    /// Adam epsilon; default 1e-5 (SB3's PPO).
+    /// Optimizer epsilon; default 1e-5 (SB3's PPO and A2C).
     pub adam_eps: f64,
     /// Clip range ε of the surrogate objective; default 0.2.
     pub clip_range: f64,
@@ -77,6 +87,10 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Hidden layer widths of both actor and critic (tanh); default [64, 64].
     pub hidden: Vec<usize>,
+    /// Optimizer; default adam.
+    pub optimizer: OptimizerKind,
+    /// RMSprop's smoothing constant when `optimizer = "rmsprop"`; default 0.99.
+    pub rmsprop_alpha: f64,
 }
 
 impl Default for PpoConfig {
@@ -100,6 +114,8 @@ impl Default for PpoConfig {
             normalize_advantage: true,
             target_kl: None,
             hidden: vec![64, 64],
+            optimizer: OptimizerKind::Adam,
+            rmsprop_alpha: 0.99,
         }
     }
 }
@@ -136,6 +152,89 @@ impl PpoConfig {
     }
 }
 
+/// A2C hyperparameters (Mnih et al. 2016, synchronous): Stable-Baselines3's defaults. A2C is the
+/// on-policy learner above with one full-batch gradient step per rollout: at ratio 1 the clipped
+/// surrogate's gradient is exactly A2C's `−A·∇log π`, so it is run as that configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct A2cConfig {
+    /// Environment copies; default 1.
+    pub n_envs: usize,
+    /// Steps per copy per update (the n of n-step returns); default 5.
+    pub n_steps: usize,
+    /// Discount; default 0.99.
+    pub gamma: f64,
+    /// GAE λ (1 = n-step returns); default 1.
+    pub gae_lambda: f64,
+    /// Learning rate; default 7e-4.
+    pub learning_rate: f64,
+    /// Learning-rate schedule; default constant.
+    pub learning_rate_schedule: Schedule,
+    /// Entropy coefficient; default 0.
+    pub ent_coef: f64,
+    /// Value-loss coefficient; default 0.5.
+    pub vf_coef: f64,
+    /// Global gradient-norm clip; default 0.5.
+    pub max_grad_norm: f64,
+    /// RMSprop (true, SB3's default) or Adam; default true.
+    pub use_rms_prop: bool,
+    /// Optimizer epsilon; default 1e-5.
+    pub rms_prop_eps: f64,
+    /// Normalize advantages; default false.
+    pub normalize_advantage: bool,
+    /// Hidden widths of actor and critic (tanh); default [64, 64].
+    pub hidden: Vec<usize>,
+}
+
+impl Default for A2cConfig {
+    fn default() -> Self {
+        A2cConfig {
+            n_envs: 1,
+            n_steps: 5,
+            gamma: 0.99,
+            gae_lambda: 1.0,
+            learning_rate: 7e-4,
+            learning_rate_schedule: Schedule::Constant,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            use_rms_prop: true,
+            rms_prop_eps: 1e-5,
+            normalize_advantage: false,
+            hidden: vec![64, 64],
+        }
+    }
+}
+
+impl A2cConfig {
+    /// The on-policy learner's configuration that is A2C.
+    pub fn to_on_policy(&self) -> PpoConfig {
+        PpoConfig {
+            n_envs: self.n_envs,
+            n_steps: self.n_steps,
+            batch_size: self.n_envs * self.n_steps,
+            n_epochs: 1,
+            gamma: self.gamma,
+            gae_lambda: self.gae_lambda,
+            learning_rate: self.learning_rate,
+            learning_rate_schedule: self.learning_rate_schedule,
+            adam_eps: self.rms_prop_eps,
+            // One pass over fresh data: the ratio is 1, clipping never binds.
+            clip_range: f64::MAX,
+            clip_range_schedule: Schedule::Constant,
+            clip_range_vf: None,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: self.max_grad_norm,
+            normalize_advantage: self.normalize_advantage,
+            target_kl: None,
+            hidden: self.hidden.clone(),
+            optimizer: if self.use_rms_prop { OptimizerKind::Rmsprop } else { OptimizerKind::Adam },
+            rmsprop_alpha: 0.99,
+        }
+    }
+}
+
 /// Diagnostics of one PPO iteration (CleanRL's names).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct PpoStats {
@@ -160,8 +259,8 @@ pub struct Ppo {
     pub cfg: PpoConfig,
     pub actor: Mlp<f32>,
     pub critic: Mlp<f32>,
-    adam_actor: Adam<f32>,
-    adam_critic: Adam<f32>,
+    opt_actor: Optimizer<f32>,
+    opt_critic: Optimizer<f32>,
     obs_dim: usize,
     n_actions: usize,
     rng: rand_pcg::Pcg64Mcg,
@@ -185,11 +284,20 @@ impl Ppo {
         // SB3's gains: policy head 0.01, value head 1.
         let actor = mlp(&sizes(n_actions), 0.01, &mut rng);
         let critic = mlp(&sizes(1), 1.0, &mut rng);
-        let mut adam_actor = Adam::new(actor.num_params(), cfg.learning_rate);
-        let mut adam_critic = Adam::new(critic.num_params(), cfg.learning_rate);
-        adam_actor.eps = cfg.adam_eps;
-        adam_critic.eps = cfg.adam_eps;
-        Ok(Ppo { cfg, actor, critic, adam_actor, adam_critic, obs_dim, n_actions, rng })
+        let opt = |n: usize| match cfg.optimizer {
+            OptimizerKind::Adam => {
+                let mut o = Adam::new(n, cfg.learning_rate);
+                o.eps = cfg.adam_eps;
+                Optimizer::Adam(o)
+            }
+            OptimizerKind::Rmsprop => {
+                let mut o = RmsProp::new(n, cfg.learning_rate);
+                (o.alpha, o.eps) = (cfg.rmsprop_alpha, cfg.adam_eps);
+                Optimizer::RmsProp(o)
+            }
+        };
+        let (opt_actor, opt_critic) = (opt(actor.num_params()), opt(critic.num_params()));
+        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, rng })
     }
 
     /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
@@ -261,8 +369,8 @@ impl Ppo {
             let progress_remaining = 1.0 - (timesteps - m as u64) as f64 / total_timesteps as f64;
             let lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
             let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
-            self.adam_actor.lr = lr;
-            self.adam_critic.lr = lr;
+            self.opt_actor.set_lr(lr);
+            self.opt_critic.set_lr(lr);
             let mut stats = self.update(&obs, &actions, &logp_old, &values, &adv, &ret, clip, &mut ws_a, &mut ws_c)?;
             stats.timesteps = timesteps;
             stats.iteration = iteration as usize;
@@ -368,8 +476,8 @@ impl Ppo {
                     let f = (c.max_grad_norm / (norm + 1e-6)) as f32;
                     g_actor.iter_mut().chain(g_critic.iter_mut()).for_each(|g| *g *= f);
                 }
-                self.adam_actor.step(&mut self.actor.params, &g_actor);
-                self.adam_critic.step(&mut self.critic.params, &g_critic);
+                self.opt_actor.step(&mut self.actor.params, &g_actor);
+                self.opt_critic.step(&mut self.critic.params, &g_critic);
                 let bsf = bs as f64;
                 s.pg_loss += pg / bsf;
                 s.value_loss += vloss / bsf;

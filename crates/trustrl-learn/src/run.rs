@@ -64,7 +64,8 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
         }
     };
     let (eval, env_steps, updates, train_s) = match cfg.algo {
-        Algo::Ppo => {
+        Algo::Ppo | Algo::A2c => {
+            let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
             line(
                 &mut metrics,
                 "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s".into(),
@@ -75,7 +76,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 probe.action_space().as_discrete().map(|d| d.n).ok_or_else(|| {
                     LearnError::Config(format!("{}: PPO here needs a discrete action space", cfg.env))
                 })?;
-            let mut agent = Ppo::new(cfg.ppo.clone(), obs_dim, n_actions, cfg.seed)?;
+            let mut agent = Ppo::new(on_policy.clone(), obs_dim, n_actions, cfg.seed)?;
             let mut iterations = 0usize;
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s: &PpoStats| {
                 let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
@@ -104,12 +105,12 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             })?;
             let train_s = t0.elapsed().as_secs_f64();
             export::write_policy(out, &cfg.env, &agent.actor, &ActionHead::Argmax)?;
-            let batch = cfg.ppo.n_envs * cfg.ppo.n_steps;
+            let batch = on_policy.n_envs * on_policy.n_steps;
             let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
             let mut ws = agent.actor.workspace(1);
             let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
             let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
-            (eval, env_steps, iterations * cfg.ppo.n_epochs * batch.div_ceil(cfg.ppo.batch_size), train_s)
+            (eval, env_steps, iterations * on_policy.n_epochs * batch.div_ceil(on_policy.batch_size), train_s)
         }
         Algo::Dqn => {
             line(&mut metrics, "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s".into());

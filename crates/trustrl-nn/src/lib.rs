@@ -24,7 +24,7 @@ mod optim;
 pub use float::Float;
 pub use init::{normal, orthogonal};
 pub use mlp::{Activation, Layer, Mlp, Workspace};
-pub use optim::{clip_grad_norm, grad_norm, hard_update, polyak_update, Adam};
+pub use optim::{clip_grad_norm, grad_norm, hard_update, polyak_update, Adam, Optimizer, RmsProp};
 
 /// Errors of the engine: shapes that do not fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

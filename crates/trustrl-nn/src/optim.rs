@@ -85,3 +85,54 @@ pub fn polyak_update<T: Float>(target: &mut [T], source: &[T], tau: f64) {
     let (a, b) = (T::from_f64(tau), T::from_f64(1.0 - tau));
     target.iter_mut().zip(source).for_each(|(t, &s)| *t = a * s + b * *t);
 }
+
+/// RMSprop as PyTorch's `torch.optim.RMSprop` (no momentum, not centered): `v ← α·v + (1 − α)·g²`,
+/// `p ← p − lr · g / (√v + eps)`. Stable-Baselines3's A2C uses it with α = 0.99, eps = 1e-5.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RmsProp<T: Float> {
+    /// Learning rate; default 1e-2 (PyTorch's).
+    pub lr: f64,
+    /// Smoothing constant α; default 0.99.
+    pub alpha: f64,
+    /// Added to √v; default 1e-8.
+    pub eps: f64,
+    pub v: Vec<T>,
+}
+
+impl<T: Float> RmsProp<T> {
+    pub fn new(num_params: usize, lr: f64) -> Self {
+        RmsProp { lr, alpha: 0.99, eps: 1e-8, v: vec![T::ZERO; num_params] }
+    }
+    /// One update. Allocates nothing.
+    pub fn step(&mut self, params: &mut [T], grads: &[T]) {
+        let (a, one_a) = (T::from_f64(self.alpha), T::from_f64(1.0 - self.alpha));
+        let (lr, eps, tiny) = (T::from_f64(self.lr), T::from_f64(self.eps), T::from_f64(1e-30));
+        for ((p, &g), v) in params.iter_mut().zip(grads).zip(&mut self.v) {
+            let v1 = a * *v + one_a * g * g;
+            *v = if v1 < tiny { T::ZERO } else { v1 }; // no subnormals, as in Adam
+            *p -= lr * g / (v.sqrt() + eps);
+        }
+    }
+}
+
+/// The optimizers an algorithm can be configured with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Optimizer<T: Float> {
+    Adam(Adam<T>),
+    RmsProp(RmsProp<T>),
+}
+
+impl<T: Float> Optimizer<T> {
+    pub fn step(&mut self, params: &mut [T], grads: &[T]) {
+        match self {
+            Optimizer::Adam(o) => o.step(params, grads),
+            Optimizer::RmsProp(o) => o.step(params, grads),
+        }
+    }
+    pub fn set_lr(&mut self, lr: f64) {
+        match self {
+            Optimizer::Adam(o) => o.lr = lr,
+            Optimizer::RmsProp(o) => o.lr = lr,
+        }
+    }
+}

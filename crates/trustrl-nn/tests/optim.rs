@@ -90,3 +90,13 @@ fn a_small_net_learns_a_function() {
     }
     assert!(last < first / 100.0, "loss {first} -> {last}");
 }
+
+#[test]
+fn rmsprop_matches_a_hand_computed_step() {
+    let mut opt = trustrl_nn::RmsProp::<f64>::new(1, 0.01);
+    let mut p = vec![1.0];
+    opt.step(&mut p, &[2.0]);
+    // v = 0.01 · 4 = 0.04; step = 0.01 · 2 / (0.2 + 1e-8)
+    let expect = 1.0 - 0.01 * 2.0 / (0.04f64.sqrt() + 1e-8);
+    assert!((p[0] - expect).abs() < 1e-12, "{} vs {expect}", p[0]);
+}
