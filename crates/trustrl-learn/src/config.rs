@@ -4,12 +4,13 @@ use crate::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
-/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
+/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"reinforce"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     Ppo,
     A2c,
+    Reinforce,
     Dqn,
     #[serde(rename = "q_learning")]
     QLearning,
@@ -44,6 +45,9 @@ pub struct TrainConfig {
     /// A2C hyperparameters (when `algo = "a2c"`).
     #[serde(default)]
     pub a2c: crate::ppo::A2cConfig,
+    /// REINFORCE hyperparameters (when `algo = "reinforce"`).
+    #[serde(default)]
+    pub reinforce: crate::reinforce::ReinforceConfig,
     /// DQN hyperparameters (when `algo = "dqn"`).
     #[serde(default)]
     pub dqn: crate::dqn::DqnConfig,
@@ -87,6 +91,7 @@ impl TrainConfig {
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
             Algo::A2c => self.a2c.to_on_policy().validate(),
+            Algo::Reinforce => self.reinforce.validate(),
             Algo::Dqn => self.dqn.validate(),
             Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => self.tabular.validate(),
         }

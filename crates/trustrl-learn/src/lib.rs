@@ -5,7 +5,7 @@
 //!
 //! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`], which with
 //! [`ppo::A2cConfig`] also runs A2C;
-//! [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
+//! [`reinforce::Reinforce`] (REINFORCE with a learned baseline); [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
 //! Expected SARSA);
 //! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
 //! (`config.toml`, `metrics.csv`, `summary.json`, and for network policies the exported
@@ -18,6 +18,7 @@ pub mod dqn;
 pub mod export;
 pub mod gae;
 pub mod ppo;
+pub mod reinforce;
 pub mod run;
 pub mod tabular;
 

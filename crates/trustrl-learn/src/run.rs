@@ -4,6 +4,7 @@ use crate::config::{Algo, TrainConfig};
 use crate::dqn::Dqn;
 use crate::export::{self, ActionHead};
 use crate::ppo::{evaluate, Ppo, PpoStats};
+use crate::reinforce::Reinforce;
 use crate::tabular::{self, TdTarget};
 use crate::LearnError;
 use serde::Serialize;
@@ -111,6 +112,34 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
             let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
             (eval, env_steps, iterations * on_policy.n_epochs * batch.div_ceil(on_policy.batch_size), train_s)
+        }
+        Algo::Reinforce => {
+            line(&mut metrics, "timesteps,update,episode_return,baseline_loss,entropy,steps_per_s".into());
+            let probe = make(&cfg.env)?;
+            let obs_dim = probe.observation_space().flat_dim();
+            let n_actions = probe.action_space().as_discrete().map(|d| d.n).ok_or_else(|| {
+                LearnError::Config(format!("{}: REINFORCE here needs a discrete action space", cfg.env))
+            })?;
+            let mut agent = Reinforce::new(cfg.reinforce.clone(), obs_dim, n_actions, cfg.seed)?;
+            let (mut steps, mut updates) = (0u64, 0usize);
+            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
+                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
+                (steps, updates) = (s.timesteps, s.updates);
+                line(
+                    &mut metrics,
+                    format!(
+                        "{},{},{},{},{},{}",
+                        s.timesteps, s.updates, s.episode_return, s.baseline_loss, s.entropy, sps
+                    ),
+                );
+                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
+            })?;
+            let train_s = t0.elapsed().as_secs_f64();
+            export::write_policy(out, &cfg.env, &agent.policy, &ActionHead::Argmax)?;
+            let mut ws = agent.policy.workspace(1);
+            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
+            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            (eval, steps, updates, train_s)
         }
         Algo::Dqn => {
             line(&mut metrics, "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s".into());

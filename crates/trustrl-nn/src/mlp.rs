@@ -59,6 +59,13 @@ pub struct Workspace<T: Float> {
     gemm: GemmScratch<T>,
 }
 
+impl<T: Float> Workspace<T> {
+    /// Largest batch this workspace holds.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+}
+
 impl<T: Float> Mlp<T> {
     /// An MLP with layer widths `sizes` (input first) and one activation per layer, all parameters 0.
     pub fn new(sizes: &[usize], activations: &[Activation]) -> Result<Self, NnError> {
