@@ -41,6 +41,26 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// Observation width and number of actions of a discrete-action environment.
+fn discrete_dims(env: &str) -> Result<(usize, usize), LearnError> {
+    let probe = make(env)?;
+    let n = probe.action_space().as_discrete().map(|d| d.n);
+    let n = n.ok_or_else(|| LearnError::Config(format!("{env}: this algorithm needs a discrete action space")))?;
+    Ok((probe.observation_space().flat_dim(), n))
+}
+
+/// Exports `net` (an argmax policy) into the run folder and evaluates it deterministically.
+fn export_and_evaluate(
+    cfg: &TrainConfig,
+    out: &Path,
+    net: &trustrl_nn::Mlp<f32>,
+) -> Result<(f64, f64, f64), LearnError> {
+    export::write_policy(out, &cfg.env, net, &ActionHead::Argmax)?;
+    let mut ws = net.workspace(1);
+    let mut policy = |obs: &[f32]| net.forward(&mut ws, obs).map(crate::distributions::Categorical::mode).unwrap_or(0);
+    evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))
+}
+
 /// One line of progress, for any algorithm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
@@ -71,12 +91,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 &mut metrics,
                 "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s".into(),
             );
-            let probe = make(&cfg.env)?;
-            let obs_dim = probe.observation_space().flat_dim();
-            let n_actions =
-                probe.action_space().as_discrete().map(|d| d.n).ok_or_else(|| {
-                    LearnError::Config(format!("{}: PPO here needs a discrete action space", cfg.env))
-                })?;
+            let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
             let mut agent = Ppo::new(on_policy.clone(), obs_dim, n_actions, cfg.seed)?;
             let mut iterations = 0usize;
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s: &PpoStats| {
@@ -105,21 +120,14 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
-            export::write_policy(out, &cfg.env, &agent.actor, &ActionHead::Argmax)?;
             let batch = on_policy.n_envs * on_policy.n_steps;
             let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
-            let mut ws = agent.actor.workspace(1);
-            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
-            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            let eval = export_and_evaluate(cfg, out, &agent.actor)?;
             (eval, env_steps, iterations * on_policy.n_epochs * batch.div_ceil(on_policy.batch_size), train_s)
         }
         Algo::Reinforce => {
             line(&mut metrics, "timesteps,update,episode_return,baseline_loss,entropy,steps_per_s".into());
-            let probe = make(&cfg.env)?;
-            let obs_dim = probe.observation_space().flat_dim();
-            let n_actions = probe.action_space().as_discrete().map(|d| d.n).ok_or_else(|| {
-                LearnError::Config(format!("{}: REINFORCE here needs a discrete action space", cfg.env))
-            })?;
+            let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
             let mut agent = Reinforce::new(cfg.reinforce.clone(), obs_dim, n_actions, cfg.seed)?;
             let (mut steps, mut updates) = (0u64, 0usize);
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
@@ -135,21 +143,12 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
-            export::write_policy(out, &cfg.env, &agent.policy, &ActionHead::Argmax)?;
-            let mut ws = agent.policy.workspace(1);
-            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
-            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            let eval = export_and_evaluate(cfg, out, &agent.policy)?;
             (eval, steps, updates, train_s)
         }
         Algo::Dqn => {
             line(&mut metrics, "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s".into());
-            let probe = make(&cfg.env)?;
-            let obs_dim = probe.observation_space().flat_dim();
-            let n_actions = probe
-                .action_space()
-                .as_discrete()
-                .map(|d| d.n)
-                .ok_or_else(|| LearnError::Config(format!("{}: DQN needs a discrete action space", cfg.env)))?;
+            let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
             let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, cfg.seed)?;
             let mut updates = 0usize;
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
@@ -165,10 +164,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
-            export::write_policy(out, &cfg.env, &agent.q, &ActionHead::Argmax)?;
-            let mut ws = agent.q.workspace(1);
-            let mut policy = |obs: &[f32]| agent.act(&mut ws, obs).unwrap_or(0);
-            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
+            let eval = export_and_evaluate(cfg, out, &agent.q)?;
             (eval, cfg.total_timesteps, updates, train_s)
         }
         Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {

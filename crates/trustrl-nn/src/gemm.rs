@@ -165,43 +165,32 @@ fn tile_shape<T: 'static>(isa: Isa) -> (usize, usize) {
     (4, 8)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn driver_avx512(
-    s: &mut GemmScratch<f32>,
-    m: usize,
-    k: usize,
-    n: usize,
-    a: MatRef<'_, f32>,
-    b: MatRef<'_, f32>,
-    c: &mut [f32],
-    ldc: usize,
-    acc: bool,
-    csc: usize,
-) {
-    // SAFETY: this function only runs where AVX-512F was detected.
-    driver::<f32, 8, 32>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { kernel_avx512(t) }, csc)
+/// A `driver` monomorphized for one micro-kernel, compiled with that kernel's target features.
+macro_rules! simd_driver {
+    ($name:ident, $feature:literal, $mr:literal, $nr:literal, $kernel:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $name(
+            s: &mut GemmScratch<f32>,
+            m: usize,
+            k: usize,
+            n: usize,
+            a: MatRef<'_, f32>,
+            b: MatRef<'_, f32>,
+            c: &mut [f32],
+            ldc: usize,
+            acc: bool,
+            csc: usize,
+        ) {
+            // SAFETY: this function only runs where its features were detected.
+            driver::<f32, $mr, $nr>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { $kernel(t) }, csc)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn driver_avx2(
-    s: &mut GemmScratch<f32>,
-    m: usize,
-    k: usize,
-    n: usize,
-    a: MatRef<'_, f32>,
-    b: MatRef<'_, f32>,
-    c: &mut [f32],
-    ldc: usize,
-    acc: bool,
-    csc: usize,
-) {
-    // SAFETY: this function only runs where AVX2 and FMA were detected.
-    driver::<f32, 6, 16>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { kernel_avx2(t) }, csc)
-}
+simd_driver!(driver_avx512, "avx512f,avx2,fma", 8, 32, kernel_avx512);
+simd_driver!(driver_avx2, "avx2,fma", 6, 16, kernel_avx2);
 
 /// Packs `rows × cols` of `v` starting at `(r0, c0)` into `dst` as `cols` groups of `R` values
 /// (`dst[j * R + i] = v(r0 + i, c0 + j)`), zero-padding missing rows.
