@@ -149,3 +149,13 @@ fn wrappers_forward_parameters_and_state() {
     env.set_state(&[0.0, 0.0, 0.1, 0.0]).unwrap();
     assert_eq!(env.state(), vec![0.0, 0.0, 0.1, 0.0]);
 }
+
+#[test]
+fn batch_updates_equal_merging_the_batch_statistics() {
+    let mut a = RunningMeanStd::new(2, 1e-4);
+    a.update_batch(&[1.0, 10.0, 3.0, 30.0, 5.0, 20.0]);
+    assert!((a.mean[0] - 3.0).abs() < 1e-3 && (a.mean[1] - 20.0).abs() < 1e-2, "{:?}", a.mean);
+    // population variance of [1, 3, 5] is 8/3
+    assert!((a.var[0] - 8.0 / 3.0).abs() < 1e-2, "{:?}", a.var);
+    assert!((a.count - 3.0001).abs() < 1e-12);
+}

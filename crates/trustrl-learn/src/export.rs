@@ -17,6 +17,7 @@ use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use serde_json::{json, Value};
 use std::path::Path;
+use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
 use trustrl_nn::{Activation, Mlp};
 
 pub const FORMAT: &str = "trustrl-policy/1";
@@ -34,7 +35,13 @@ fn err(e: impl std::fmt::Display) -> LearnError {
 }
 
 /// Writes `policy.safetensors` and `policy.json` for `net` into `dir`.
-pub fn write_policy(dir: &Path, env: &str, net: &Mlp<f32>, action: &ActionHead) -> Result<(), LearnError> {
+pub fn write_policy(
+    dir: &Path,
+    env: &str,
+    net: &Mlp<f32>,
+    action: &ActionHead,
+    normalize: Option<&ObsNormStats>,
+) -> Result<(), LearnError> {
     std::fs::create_dir_all(dir).map_err(err)?;
     let mut bytes: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     let mut layers = Vec::new();
@@ -65,12 +72,26 @@ pub fn write_policy(dir: &Path, env: &str, net: &Mlp<f32>, action: &ActionHead) 
     let doc = json!({
         "format": FORMAT,
         "env": env,
-        "observation": {"normalize": null},
+        "observation": {"normalize": normalize.map(|n| json!({
+            "mean": n.rms.mean, "var": n.rms.var, "epsilon": n.epsilon, "clip": n.clip,
+        }))},
         "layers": layers,
         "action": action,
     });
     std::fs::write(dir.join("policy.json"), serde_json::to_string_pretty(&doc).map_err(err)?).map_err(err)?;
     Ok(())
+}
+
+/// The observation normalization of a read-back `policy.json`, if any.
+pub fn normalization(doc: &Value) -> Option<ObsNormStats> {
+    let n = &doc["observation"]["normalize"];
+    let vec = |k: &str| n[k].as_array().map(|a| a.iter().filter_map(Value::as_f64).collect::<Vec<f64>>());
+    let (mean, var) = (vec("mean")?, vec("var")?);
+    Some(ObsNormStats {
+        rms: RunningMeanStd { mean, var, count: 0.0 },
+        epsilon: n["epsilon"].as_f64()?,
+        clip: n["clip"].as_f64(),
+    })
 }
 
 /// Reads an exported policy back: its `policy.json` and the network it describes.
@@ -127,13 +148,26 @@ mod tests {
         let mut net = Mlp::<f32>::new(&[4, 8, 2], &[Activation::Tanh, Activation::Identity]).unwrap();
         net.init_default(&mut rng);
         let dir = std::env::temp_dir().join(format!("trustrl-export-{}", std::process::id()));
-        write_policy(&dir, "CartPole-v1", &net, &ActionHead::Argmax).unwrap();
+        write_policy(&dir, "CartPole-v1", &net, &ActionHead::Argmax, None).unwrap();
         let (doc, back) = read_policy(&dir).unwrap();
         assert_eq!(back, net);
         assert_eq!(doc["format"], FORMAT);
         assert_eq!(doc["layers"][0]["weight"], "layers.0.weight");
         assert_eq!(doc["action"]["kind"], "argmax");
         assert!(doc["observation"]["normalize"].is_null());
+        assert!(normalization(&doc).is_none());
+        let stats = ObsNormStats {
+            rms: RunningMeanStd { mean: vec![1.0; 4], var: vec![4.0; 4], count: 9.0 },
+            epsilon: 1e-8,
+            clip: Some(10.0),
+        };
+        write_policy(&dir, "CartPole-v1", &net, &ActionHead::Argmax, Some(&stats)).unwrap();
+        let (doc, _) = read_policy(&dir).unwrap();
+        let back = normalization(&doc).unwrap();
+        assert_eq!(
+            (back.rms.mean, back.rms.var, back.epsilon, back.clip),
+            (stats.rms.mean, stats.rms.var, 1e-8, Some(10.0))
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

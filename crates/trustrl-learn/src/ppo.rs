@@ -13,6 +13,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
+use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
 use trustrl_env::{make, ActionRef, DynEnv};
 use trustrl_nn::{Activation, Adam, Mlp, Optimizer, RmsProp, Workspace};
 
@@ -91,6 +92,13 @@ pub struct PpoConfig {
     pub optimizer: OptimizerKind,
     /// RMSprop's smoothing constant when `optimizer = "rmsprop"`; default 0.99.
     pub rmsprop_alpha: f64,
+    /// Normalize observations with running statistics shared by all copies (SB3's `VecNormalize`,
+    /// the zoo's `normalize: true`); exported with the policy. Default false.
+    pub normalize_obs: bool,
+    /// Scale rewards by the running std of the discounted return (`VecNormalize`); default false.
+    pub normalize_reward: bool,
+    /// Clip of normalized observations and rewards; default 10.
+    pub normalize_clip: f64,
 }
 
 impl Default for PpoConfig {
@@ -116,6 +124,9 @@ impl Default for PpoConfig {
             hidden: vec![64, 64],
             optimizer: OptimizerKind::Adam,
             rmsprop_alpha: 0.99,
+            normalize_obs: false,
+            normalize_reward: false,
+            normalize_clip: 10.0,
         }
     }
 }
@@ -231,6 +242,9 @@ impl A2cConfig {
             hidden: self.hidden.clone(),
             optimizer: if self.use_rms_prop { OptimizerKind::Rmsprop } else { OptimizerKind::Adam },
             rmsprop_alpha: 0.99,
+            normalize_obs: false,
+            normalize_reward: false,
+            normalize_clip: 10.0,
         }
     }
 }
@@ -264,6 +278,8 @@ pub struct Ppo {
     obs_dim: usize,
     n_actions: usize,
     rng: rand_pcg::Pcg64Mcg,
+    /// Observation statistics when `normalize_obs` (they belong to the policy: export them).
+    pub obs_norm: Option<ObsNormStats>,
 }
 
 fn mlp(sizes: &[usize], last_gain: f64, rng: &mut rand_pcg::Pcg64Mcg) -> Mlp<f32> {
@@ -297,7 +313,12 @@ impl Ppo {
             }
         };
         let (opt_actor, opt_critic) = (opt(actor.num_params()), opt(critic.num_params()));
-        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, rng })
+        let obs_norm = cfg.normalize_obs.then(|| ObsNormStats {
+            rms: RunningMeanStd::new(obs_dim, 1e-4),
+            epsilon: 1e-8,
+            clip: Some(cfg.normalize_clip),
+        });
+        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, rng, obs_norm })
     }
 
     /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
@@ -315,6 +336,15 @@ impl Ppo {
             return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
         }
         venv.reset(Some(seed))?;
+        // The policy sees `cur`: the observations, normalized when asked (statistics updated with
+        // every batch of observations, as VecNormalize does).
+        let mut cur = venv.obs().to_vec();
+        if let Some(st) = &mut self.obs_norm {
+            st.rms.update_batch(&cur);
+            cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
+        }
+        let mut ret_rms = RunningMeanStd::new(1, 1e-4);
+        let mut disc_ret = vec![0.0f64; n];
         let m = n * t_max;
         let (mut obs, mut actions) = (vec![0.0f32; m * d], vec![0usize; m]);
         let (mut logp_old, mut values, mut rewards) = (vec![0.0f32; m], vec![0.0f32; m], vec![0.0f32; m]);
@@ -330,7 +360,7 @@ impl Ppo {
             let mut finished: Vec<(f64, f64)> = Vec::new();
             for t in 0..t_max {
                 let rows = &mut obs[t * n * d..(t + 1) * n * d];
-                rows.copy_from_slice(venv.obs());
+                rows.copy_from_slice(&cur);
                 let logits = self.actor.forward(&mut ws_a, rows)?;
                 for i in 0..n {
                     Categorical::log_probs(&logits[i * self.n_actions..(i + 1) * self.n_actions], &mut lp);
@@ -341,20 +371,40 @@ impl Ppo {
                 let v = self.critic.forward(&mut ws_c, rows)?;
                 values[t * n..(t + 1) * n].copy_from_slice(v);
                 venv.step(VecActions::Discrete(&actions[t * n..(t + 1) * n]))?;
+                cur.copy_from_slice(venv.obs());
+                if let Some(st) = &mut self.obs_norm {
+                    st.rms.update_batch(&cur);
+                    cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
+                }
+                if c.normalize_reward {
+                    for (g, &r) in disc_ret.iter_mut().zip(venv.rewards()) {
+                        *g = *g * c.gamma + r;
+                    }
+                    ret_rms.update_batch(&disc_ret.iter().map(|&r| r as f32).collect::<Vec<_>>());
+                }
+                let reward_scale = if c.normalize_reward { 1.0 / (ret_rms.var[0] + 1e-8).sqrt() } else { 1.0 };
                 for i in 0..n {
                     let k = t * n + i;
-                    rewards[k] = venv.rewards()[i] as f32;
+                    rewards[k] = if c.normalize_reward {
+                        (venv.rewards()[i] * reward_scale).clamp(-c.normalize_clip, c.normalize_clip) as f32
+                    } else {
+                        venv.rewards()[i] as f32
+                    };
                     dones[k] = venv.terminated()[i] || venv.truncated()[i];
                     ep_ret[i] += venv.rewards()[i];
                     ep_cost[i] += venv.costs()[i];
                     if venv.truncated()[i] && !venv.terminated()[i] {
                         if let Some(fo) = venv.final_obs(i) {
-                            let fo = fo.to_vec();
+                            let mut fo = fo.to_vec();
+                            if let Some(st) = &self.obs_norm {
+                                st.normalize(&mut fo);
+                            }
                             let v_final = self.critic.forward(&mut ws_c, &fo)?[0];
                             rewards[k] += c.gamma as f32 * v_final;
                         }
                     }
                     if dones[k] {
+                        disc_ret[i] = 0.0;
                         finished.push((ep_ret[i], ep_cost[i]));
                         ep_ret[i] = 0.0;
                         ep_cost[i] = 0.0;
@@ -362,7 +412,7 @@ impl Ppo {
                 }
             }
             timesteps += m as u64;
-            let last_values = self.critic.forward(&mut ws_c, venv.obs())?.to_vec();
+            let last_values = self.critic.forward(&mut ws_c, &cur)?.to_vec();
             gae(&rewards, &values, &dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut adv, &mut ret);
 
             // ---- update ----
@@ -501,9 +551,17 @@ impl Ppo {
         Ok(s)
     }
 
-    /// The deterministic action (argmax of the logits) for one observation.
+    /// The deterministic action (argmax of the logits) for one raw observation (normalized here
+    /// with the frozen statistics when the agent normalizes).
     pub fn act(&self, ws: &mut Workspace<f32>, obs: &[f32]) -> Result<usize, LearnError> {
-        Ok(Categorical::mode(self.actor.forward(ws, obs)?))
+        match &self.obs_norm {
+            Some(st) => {
+                let mut o = obs.to_vec();
+                st.normalize(&mut o);
+                Ok(Categorical::mode(self.actor.forward(ws, &o)?))
+            }
+            None => Ok(Categorical::mode(self.actor.forward(ws, obs)?)),
+        }
     }
 }
 

@@ -12,6 +12,7 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 use trustrl_env::make;
+use trustrl_env::wrappers::ObsNormStats;
 
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -54,10 +55,19 @@ fn export_and_evaluate(
     cfg: &TrainConfig,
     out: &Path,
     net: &trustrl_nn::Mlp<f32>,
+    normalize: Option<&ObsNormStats>,
 ) -> Result<(f64, f64, f64), LearnError> {
-    export::write_policy(out, &cfg.env, net, &ActionHead::Argmax)?;
+    export::write_policy(out, &cfg.env, net, &ActionHead::Argmax, normalize)?;
     let mut ws = net.workspace(1);
-    let mut policy = |obs: &[f32]| net.forward(&mut ws, obs).map(crate::distributions::Categorical::mode).unwrap_or(0);
+    let mut o = Vec::new();
+    let mut policy = |obs: &[f32]| {
+        o.clear();
+        o.extend_from_slice(obs);
+        if let Some(n) = normalize {
+            n.normalize(&mut o);
+        }
+        net.forward(&mut ws, &o).map(crate::distributions::Categorical::mode).unwrap_or(0)
+    };
     evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))
 }
 
@@ -122,7 +132,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             let train_s = t0.elapsed().as_secs_f64();
             let batch = on_policy.n_envs * on_policy.n_steps;
             let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
-            let eval = export_and_evaluate(cfg, out, &agent.actor)?;
+            let eval = export_and_evaluate(cfg, out, &agent.actor, agent.obs_norm.as_ref())?;
             (eval, env_steps, iterations * on_policy.n_epochs * batch.div_ceil(on_policy.batch_size), train_s)
         }
         Algo::Reinforce => {
@@ -143,7 +153,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
-            let eval = export_and_evaluate(cfg, out, &agent.policy)?;
+            let eval = export_and_evaluate(cfg, out, &agent.policy, None)?;
             (eval, steps, updates, train_s)
         }
         Algo::Dqn => {
@@ -164,7 +174,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
             })?;
             let train_s = t0.elapsed().as_secs_f64();
-            let eval = export_and_evaluate(cfg, out, &agent.q)?;
+            let eval = export_and_evaluate(cfg, out, &agent.q, None)?;
             (eval, cfg.total_timesteps, updates, train_s)
         }
         Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {

@@ -29,8 +29,17 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         return usage("only discrete (argmax) policies can be evaluated so far");
     }
     let env = doc["env"].as_str().unwrap_or_default().to_string();
+    let norm = trustrl_learn::export::normalization(&doc);
     let mut ws = net.workspace(1);
-    let mut policy = |obs: &[f32]| net.forward(&mut ws, obs).map(Categorical::mode).unwrap_or(0);
+    let mut o = Vec::new();
+    let mut policy = |obs: &[f32]| {
+        o.clear();
+        o.extend_from_slice(obs);
+        if let Some(n) = &norm {
+            n.normalize(&mut o);
+        }
+        net.forward(&mut ws, &o).map(Categorical::mode).unwrap_or(0)
+    };
     let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
     if a.json {
         println!(

@@ -16,6 +16,28 @@ impl RunningMeanStd {
     pub fn new(dim: usize, epsilon: f64) -> Self {
         RunningMeanStd { mean: vec![0.0; dim], var: vec![1.0; dim], count: epsilon }
     }
+    /// Adds a batch of samples (`rows.len()` a multiple of the dimension), merged as one batch with
+    /// its population mean and variance, as SB3's `VecNormalize` does with each step of a vector env.
+    pub fn update_batch(&mut self, rows: &[f32]) {
+        let d = self.mean.len();
+        let n = rows.len() / d.max(1);
+        if n == 0 {
+            return;
+        }
+        let nf = n as f64;
+        let tot = self.count + nf;
+        for i in 0..d {
+            let col = rows.iter().skip(i).step_by(d).map(|&x| x as f64);
+            let bmean = col.clone().sum::<f64>() / nf;
+            let bvar = col.map(|x| (x - bmean).powi(2)).sum::<f64>() / nf;
+            let delta = bmean - self.mean[i];
+            let m2 = self.var[i] * self.count + bvar * nf + delta * delta * self.count * nf / tot;
+            self.mean[i] += delta * nf / tot;
+            self.var[i] = m2 / tot;
+        }
+        self.count = tot;
+    }
+
     /// Adds one sample.
     pub fn update_one(&mut self, x: impl IntoIterator<Item = f64>) {
         // A batch of one: batch mean = x, batch variance = 0.
