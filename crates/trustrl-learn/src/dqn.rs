@@ -148,6 +148,26 @@ impl ReplayBuffer {
     }
 }
 
+/// The DQN target `r + γ·(1 − terminated)·Q_target(s', a*)`, with `a* = argmax Q_target(s', ·)`, or
+/// `argmax Q_online(s', ·)` for Double DQN. Truncated transitions are stored as not terminated, so
+/// they bootstrap.
+pub fn td_target(
+    reward: f32,
+    terminated: bool,
+    q_target_next: &[f32],
+    q_online_next: Option<&[f32]>,
+    gamma: f32,
+) -> f32 {
+    if terminated {
+        return reward;
+    }
+    let best = match q_online_next {
+        Some(on) => q_target_next[crate::distributions::Categorical::mode(on)],
+        None => q_target_next.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+    };
+    reward + gamma * best
+}
+
 /// A DQN agent.
 pub struct Dqn {
     pub cfg: DqnConfig,
@@ -260,18 +280,16 @@ impl Dqn {
                 // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
                 let q_next = self.target.forward(&mut ws_t, &mb_next)?;
                 let online_next = if c.double_dqn { Some(self.q.forward(&mut ws_q2, &mb_next)?) } else { None };
+                let na = self.n_actions;
                 for (j, &k) in idx.iter().enumerate() {
-                    let row = &q_next[j * self.n_actions..(j + 1) * self.n_actions];
-                    let best = match online_next {
-                        Some(on) => {
-                            row[crate::distributions::Categorical::mode(
-                                &on[j * self.n_actions..(j + 1) * self.n_actions],
-                            )]
-                        }
-                        None => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-                    };
-                    let not_done = if buf.terminated[k] { 0.0 } else { 1.0 };
-                    y[j] = buf.rewards[k] + c.gamma as f32 * not_done * best;
+                    let online = online_next.map(|on| &on[j * na..(j + 1) * na]);
+                    y[j] = td_target(
+                        buf.rewards[k],
+                        buf.terminated[k],
+                        &q_next[j * na..(j + 1) * na],
+                        online,
+                        c.gamma as f32,
+                    );
                 }
                 // Huber loss on Q(s, a), mean over the batch.
                 let q_all = self.q.forward(&mut ws_q, &mb_obs)?;
@@ -321,6 +339,16 @@ mod tests {
         assert_eq!(kept, vec![2.0, 3.0, 4.0]);
         // Only the transition flagged terminated is stored as done.
         assert_eq!(b.terminated.iter().filter(|&&t| t).count(), 1);
+    }
+
+    #[test]
+    fn targets_bootstrap_on_truncation_not_on_termination() {
+        let q_next = [1.0, 3.0];
+        // A truncated transition is stored as not terminated: it bootstraps from max Q = 3.
+        assert_eq!(td_target(1.0, false, &q_next, None, 0.5), 2.5);
+        assert_eq!(td_target(1.0, true, &q_next, None, 0.5), 1.0);
+        // Double DQN: the online net picks action 0, the target net values it.
+        assert_eq!(td_target(1.0, false, &q_next, Some(&[9.0, 0.0]), 0.5), 1.5);
     }
 
     #[test]
