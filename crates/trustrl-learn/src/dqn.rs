@@ -188,6 +188,9 @@ pub struct DqnStats {
     pub episode_return: f64,
     pub episodes: usize,
     pub gradient_steps: usize,
+    /// Wall-clock and floating-point work of this training phase.
+    pub update_seconds: f64,
+    pub update_flops: f64,
 }
 
 impl Dqn {
@@ -270,6 +273,7 @@ impl Dqn {
                 continue;
             }
             // ---- training phase ----
+            let t_update = std::time::Instant::now();
             let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
             for _ in 0..c.gradient_steps {
                 for (j, k) in idx.iter_mut().enumerate() {
@@ -316,6 +320,9 @@ impl Dqn {
                 episode_return: if finished.is_empty() { f64::NAN } else { finished.iter().sum::<f64>() / k },
                 episodes: finished.len(),
                 gradient_steps: c.gradient_steps,
+                update_seconds: t_update.elapsed().as_secs_f64(),
+                update_flops: c.gradient_steps as f64
+                    * (self.q.train_flops(b) + self.target.forward_flops(b) * if c.double_dqn { 2.0 } else { 1.0 }),
             });
             finished.clear();
         }

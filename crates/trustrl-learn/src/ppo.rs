@@ -254,6 +254,10 @@ impl A2cConfig {
 pub struct PpoStats {
     pub timesteps: u64,
     pub iteration: usize,
+    /// Gradient steps of this iteration's update, their wall-clock and their floating-point work.
+    pub gradient_steps: usize,
+    pub update_seconds: f64,
+    pub update_flops: f64,
     pub learning_rate: f64,
     pub clip_range: f64,
     pub pg_loss: f64,
@@ -421,7 +425,9 @@ impl Ppo {
             let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
             self.opt_actor.set_lr(lr);
             self.opt_critic.set_lr(lr);
+            let t_update = std::time::Instant::now();
             let mut stats = self.update(&obs, &actions, &logp_old, &values, &adv, &ret, clip, &mut ws_a, &mut ws_c)?;
+            stats.update_seconds = t_update.elapsed().as_secs_f64();
             stats.timesteps = timesteps;
             stats.iteration = iteration as usize;
             stats.learning_rate = lr;
@@ -528,6 +534,8 @@ impl Ppo {
                 }
                 self.opt_actor.step(&mut self.actor.params, &g_actor);
                 self.opt_critic.step(&mut self.critic.params, &g_critic);
+                s.gradient_steps += 1;
+                s.update_flops += self.actor.train_flops(bs) + self.critic.train_flops(bs);
                 let bsf = bs as f64;
                 s.pg_loss += pg / bsf;
                 s.value_loss += vloss / bsf;

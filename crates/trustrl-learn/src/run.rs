@@ -29,6 +29,9 @@ pub struct Summary {
     pub train_wall_clock_s: f64,
     pub steps_per_s: f64,
     pub updates: usize,
+    /// Wall-clock spent in gradient updates and their achieved GFLOP/s (network algorithms; 0 else).
+    pub update_seconds: f64,
+    pub update_gflops: f64,
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> LearnError + '_ {
@@ -88,6 +91,7 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
     let metrics_path = out.join("metrics.csv");
     let mut metrics = std::io::BufWriter::new(std::fs::File::create(&metrics_path).map_err(io(&metrics_path))?);
     let t0 = Instant::now();
+    let (mut update_s, mut update_flops) = (0.0f64, 0.0f64);
     let mut write_err = None;
     let mut line = |m: &mut dyn Write, text: String| {
         if let Err(e) = writeln!(m, "{text}") {
@@ -107,6 +111,8 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s: &PpoStats| {
                 let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
                 iterations = s.iteration;
+                update_s += s.update_seconds;
+                update_flops += s.update_flops;
                 line(
                     &mut metrics,
                     format!(
@@ -164,6 +170,8 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
             agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
                 let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
                 updates += s.gradient_steps;
+                update_s += s.update_seconds;
+                update_flops += s.update_flops;
                 line(
                     &mut metrics,
                     format!(
@@ -221,6 +229,8 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
         train_wall_clock_s: train_s,
         steps_per_s: env_steps as f64 / train_s,
         updates,
+        update_seconds: update_s,
+        update_gflops: if update_s > 0.0 { update_flops / update_s / 1e9 } else { 0.0 },
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

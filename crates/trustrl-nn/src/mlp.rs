@@ -102,6 +102,18 @@ impl<T: Float> Mlp<T> {
         self.layers.iter().map(|l| l.inputs.max(l.outputs)).max().unwrap_or(0)
     }
 
+    /// Floating-point operations of one forward pass over `batch` rows (2 per multiply-add).
+    pub fn forward_flops(&self, batch: usize) -> f64 {
+        self.layers.iter().map(|l| 2.0 * (batch * l.inputs * l.outputs) as f64).sum()
+    }
+
+    /// Floating-point operations of a forward and a backward pass (parameter gradients, and input
+    /// gradients for every layer but the first) over `batch` rows.
+    pub fn train_flops(&self, batch: usize) -> f64 {
+        let f = |l: &Layer| 2.0 * (batch * l.inputs * l.outputs) as f64;
+        self.layers.iter().enumerate().map(|(k, l)| if k == 0 { 2.0 * f(l) } else { 3.0 * f(l) }).sum()
+    }
+
     /// Scratch memory for batches of up to `capacity` rows.
     pub fn workspace(&self, capacity: usize) -> Workspace<T> {
         let mut acts = vec![vec![T::ZERO; capacity * self.input_dim()]];
