@@ -3,14 +3,17 @@
 //! Learning on top of [`trustrl_env`] (environments) and [`trustrl_nn`] (networks). Data flows one
 //! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
 //!
-//! Principal types: [`ppo::Ppo`] (PPO, discrete actions) with its [`ppo::PpoConfig`], which with
-//! [`ppo::A2cConfig`] also runs A2C;
-//! [`reinforce::Reinforce`] (REINFORCE with a learned baseline); [`dqn::Dqn`] (DQN / Double DQN with a bounded replay buffer); [`tabular`] (Q-learning, SARSA,
-//! Expected SARSA);
-//! [`config::TrainConfig`] (TOML, unknown keys rejected by name); [`run::train`] writes a run folder
-//! (`config.toml`, `metrics.csv`, `summary.json`, and for network policies the exported
-//! `policy.json` + `policy.safetensors`, see [`export`]). Building blocks: [`gae::gae`],
-//! [`distributions::Categorical`].
+//! Principal types:
+//! - [`ppo::Ppo`], the on-policy learner: PPO with [`ppo::PpoConfig`], and A2C as its configuration
+//!   [`ppo::A2cConfig`]; optional VecNormalize-style observation/reward normalization;
+//! - [`reinforce::Reinforce`] (REINFORCE with a learned baseline);
+//! - [`dqn::Dqn`] (DQN / Double DQN with a bounded [`dqn::ReplayBuffer`]);
+//! - [`tabular`] (Q-learning, SARSA, Expected SARSA);
+//! - [`config::TrainConfig`] (TOML, unknown keys rejected by name) and [`run::train`], which writes a
+//!   run folder (`config.toml`, `metrics.csv`, `summary.json`, and for network policies the exported
+//!   `policy.json` + `policy.safetensors`, see [`export`]).
+//!
+//! Building blocks: [`gae::gae`], [`distributions::Categorical`].
 
 pub mod config;
 pub mod distributions;

@@ -6,13 +6,15 @@
 //!
 //! Principal types: [`Mlp`] (layer shapes + one flat parameter vector) with [`Mlp::forward`] and
 //! [`Mlp::backward`] (parameter **and** input gradients) over a [`Workspace`] sized for a batch;
-//! [`Adam`], [`clip_grad_norm`], [`hard_update`], [`polyak_update`] over flat slices; orthogonal and
-//! PyTorch-default initialization. Generic over [`Float`] (`f32` to train, `f64` for gradient checks).
+//! [`Adam`], [`RmsProp`] (behind [`Optimizer`]), [`clip_grad_norm`], [`hard_update`],
+//! [`polyak_update`] over flat slices; orthogonal and PyTorch-default initialization; FLOP counts
+//! for reporting ([`Mlp::train_flops`]); [`mod@bench`], the update benchmark behind `trustrl bench nn`.
+//! Generic over [`Float`] (`f32` to train, `f64` for gradient checks).
 //!
-//! GEMM: [`gemm`], our own small packed kernel. Both pure-Rust GEMM crates measured here
-//! (`matrixmultiply` 0.3, `gemm` 0.19; 69–75 GFLOP/s single-threaded on 256³ and 64³ products on this
-//! machine) allocate their packing buffers on every call, which an allocation-free update cannot
-//! have; ours keeps them in the [`Workspace`].
+//! GEMM: [`gemm`], our own register-tiled kernel (AVX-512 or AVX2+FMA, chosen at run time). Both
+//! pure-Rust GEMM crates measured here (`matrixmultiply` 0.3, `gemm` 0.19; 69–75 GFLOP/s
+//! single-threaded on 256³ and 64³ products on this machine) allocate their packing buffers on every
+//! call, which an allocation-free update cannot have; ours keeps its scratch in the [`Workspace`].
 
 pub mod bench;
 mod float;

@@ -12,7 +12,7 @@ pub struct Args {
     /// Seed (overrides the config's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run folder; default runs/<config name>-s<seed>.
+    /// Run folder; default `runs/<config name>-s<seed>`.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Override a config key, e.g. --set ppo.n_envs=4 (repeatable).
