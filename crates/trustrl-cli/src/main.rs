@@ -46,6 +46,8 @@ enum Command {
     Train(cmd::train::Args),
     /// Evaluate a run's policy deterministically (mean / std of the return, mean cost).
     Eval(cmd::eval::Args),
+    /// Plot learning curves of runs (mean and min–max across seeds) into a PNG.
+    Plot(cmd::plot::Args),
     /// Export a run's policy (policy.json + policy.safetensors, format trustrl-policy/1).
     Export(cmd::export::Args),
     /// Benchmarks.
@@ -82,6 +84,7 @@ fn main() -> ExitCode {
         Command::CheckParity(a) => cmd::parity::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Plot(a) => cmd::plot::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     };

@@ -164,5 +164,12 @@ fn train_writes_a_run_folder_with_a_summary() {
     let e: serde_json::Value = serde_json::from_str(o.stdout.trim()).unwrap();
     assert_eq!(e["eval_episodes"], 3);
     assert!(e["eval_mean_return"].as_f64().unwrap() >= 1.0);
+    let png = dir.join("curves.png");
+    let o = trustrl(&["plot", dir.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(bytes.len() > 1000 && bytes.starts_with(b"\x89PNG"), "a PNG image");
+    let o = trustrl(&["plot", "/no/such/run", "--out", png.to_str().unwrap()]);
+    assert_eq!(o.code, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,6 +3,7 @@ pub mod envs;
 pub mod eval;
 pub mod export;
 pub mod parity;
+pub mod plot;
 pub mod train;
 
 use trustrl_env::EnvError;
