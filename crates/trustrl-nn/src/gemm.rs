@@ -43,13 +43,13 @@ impl<T: Float> GemmScratch<T> {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum Isa {
+pub(crate) enum Isa {
     Avx512,
     Avx2,
     Generic,
 }
 
-fn isa() -> Isa {
+pub(crate) fn isa() -> Isa {
     use std::sync::atomic::{AtomicU8, Ordering};
     static ISA: AtomicU8 = AtomicU8::new(0);
     match ISA.load(Ordering::Relaxed) {

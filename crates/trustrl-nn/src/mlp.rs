@@ -171,7 +171,7 @@ impl<T: Float> Mlp<T> {
         gemm(scratch, batch, i, o, x, wt, out, o, true);
         match layer.activation {
             Activation::Identity => {}
-            Activation::Tanh => out.iter_mut().for_each(|v| *v = v.tanh_act()),
+            Activation::Tanh => crate::float::tanh_in_place(out),
             Activation::Relu => out.iter_mut().for_each(|v| *v = v.max(T::ZERO)),
         }
     }
