@@ -108,23 +108,6 @@ pub(crate) fn tanh_f32(x: f32) -> f32 {
     p / q
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn fast_tanh_is_close_to_libm_and_saturates() {
-        let mut worst = 0.0f32;
-        for i in -20000..=20000 {
-            let x = i as f32 * 1e-3;
-            let (a, b) = (super::tanh_f32(x), x.tanh());
-            worst = worst.max((a - b).abs());
-        }
-        assert!(worst < 1e-6, "max |fast - libm| = {worst}");
-        assert!((super::tanh_f32(50.0) - 1.0).abs() < 3e-7);
-        assert!((super::tanh_f32(-50.0) + 1.0).abs() < 3e-7);
-        assert_eq!(super::tanh_f32(0.0), 0.0);
-    }
-}
-
 /// `tanh` in place over a slice, vectorized: for `f32` the loop is compiled for AVX-512 or AVX2 and
 /// chosen at run time (the baseline x86-64 build would use 4-wide SSE).
 pub(crate) fn tanh_in_place<T: Float>(x: &mut [T]) {
@@ -153,4 +136,21 @@ unsafe fn tanh_avx512(x: &mut [f32]) {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tanh_avx2(x: &mut [f32]) {
     x.iter_mut().for_each(|v| *v = tanh_f32(*v));
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_tanh_is_close_to_libm_and_saturates() {
+        let mut worst = 0.0f32;
+        for i in -20000..=20000 {
+            let x = i as f32 * 1e-3;
+            let (a, b) = (super::tanh_f32(x), x.tanh());
+            worst = worst.max((a - b).abs());
+        }
+        assert!(worst < 1e-6, "max |fast - libm| = {worst}");
+        assert!((super::tanh_f32(50.0) - 1.0).abs() < 3e-7);
+        assert!((super::tanh_f32(-50.0) + 1.0).abs() < 3e-7);
+        assert_eq!(super::tanh_f32(0.0), 0.0);
+    }
 }
