@@ -349,6 +349,7 @@ impl Ppo {
         }
         let mut ret_rms = RunningMeanStd::new(1, 1e-4);
         let mut disc_ret = vec![0.0f64; n];
+        let mut disc_ret_f32 = vec![0.0f32; n];
         let m = n * t_max;
         let (mut obs, mut actions) = (vec![0.0f32; m * d], vec![0usize; m]);
         let (mut logp_old, mut values, mut rewards) = (vec![0.0f32; m], vec![0.0f32; m], vec![0.0f32; m]);
@@ -381,10 +382,11 @@ impl Ppo {
                     cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
                 }
                 if c.normalize_reward {
-                    for (g, &r) in disc_ret.iter_mut().zip(venv.rewards()) {
+                    for ((g, g32), &r) in disc_ret.iter_mut().zip(&mut disc_ret_f32).zip(venv.rewards()) {
                         *g = *g * c.gamma + r;
+                        *g32 = *g as f32;
                     }
-                    ret_rms.update_batch(&disc_ret.iter().map(|&r| r as f32).collect::<Vec<_>>());
+                    ret_rms.update_batch(&disc_ret_f32);
                 }
                 let reward_scale = if c.normalize_reward { 1.0 / (ret_rms.var[0] + 1e-8).sqrt() } else { 1.0 };
                 for i in 0..n {
