@@ -173,3 +173,29 @@ fn train_writes_a_run_folder_with_a_summary() {
     assert_eq!(o.code, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn train_stop_at_then_resume_ends_like_an_uninterrupted_run() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-resume-{}", std::process::id()));
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/dqn-cartpole.toml");
+    let (whole, parts) = (dir.join("whole"), dir.join("parts"));
+    let common = ["--set", "total_timesteps=3000", "--set", "eval_episodes=2", "--set", "dqn.learning_starts=500"];
+    let mut args = vec!["train", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()];
+    args.extend(common);
+    assert_eq!(trustrl(&args).code, 0);
+    let mut args = vec!["train", cfg.to_str().unwrap(), "--out", parts.to_str().unwrap(), "--stop-at", "1200"];
+    args.extend(common);
+    let o = trustrl(&args);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(o.stdout.contains("--resume"), "{}", o.stdout);
+    let o = trustrl(&["train", "--resume", parts.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let policy = |d: &PathBuf| std::fs::read(d.join("policy.safetensors")).unwrap();
+    assert!(policy(&whole) == policy(&parts), "resumed policy differs from the uninterrupted one");
+    // --resume takes its config from the run folder: a config file or --set beside it is refused.
+    let o = trustrl(&["train", cfg.to_str().unwrap(), "--resume", parts.to_str().unwrap()]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    let o = trustrl(&["train", "--resume", dir.join("nothing").to_str().unwrap()]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -17,7 +17,7 @@ use crate::{EnvError, EnvRng, PhysicalParams, Result, Space};
 use std::fmt::Debug;
 
 /// Summary of a finished episode, attached by [`crate::wrappers::EpisodeStats`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeSummary {
     /// Undiscounted sum of rewards.
     pub ret: f64,
@@ -218,10 +218,69 @@ pub trait Env: Send {
     fn max_episode_steps(&self) -> Option<u32> {
         None
     }
+
+    /// Everything the environment's future depends on (state, parameters, RNG, episode phase, wrapper
+    /// counters), for checkpoints that resume bit for bit; restore it with [`Env::restore`]. Unlike
+    /// `Clone` it survives the process. Unsupported unless implemented (every built-in environment and
+    /// wrapper does).
+    fn snapshot(&self) -> Result<Snapshot> {
+        Err(EnvError::Snapshot("this environment does not implement snapshot()".into()))
+    }
+    /// Restores a [`Env::snapshot`] of an environment of the same type.
+    fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let _ = snapshot;
+        Err(EnvError::Snapshot("this environment does not implement restore()".into()))
+    }
+}
+
+/// A serialized environment state (JSON text, which nests inside other JSON as is); see
+/// [`Env::snapshot`].
+pub type Snapshot = Box<serde_json::value::RawValue>;
+
+/// Serializes `value` into a [`Snapshot`].
+pub fn to_snapshot<T: serde::Serialize>(value: &T) -> Result<Snapshot> {
+    serde_json::value::to_raw_value(value).map_err(|e| EnvError::Snapshot(e.to_string()))
+}
+
+/// Deserializes a [`Snapshot`] made by [`to_snapshot`].
+pub fn from_snapshot<T: serde::de::DeserializeOwned>(snapshot: &Snapshot) -> Result<T> {
+    serde_json::from_str(snapshot.get()).map_err(|e| EnvError::Snapshot(e.to_string()))
+}
+
+/// Implements [`Env::snapshot`] and [`Env::restore`] over the parameters (`self.params`, by name)
+/// and the listed serde fields; restore re-derives what depends on the parameters.
+macro_rules! snapshot_methods {
+    ($($field:ident),+) => {
+        fn snapshot(&self) -> $crate::Result<$crate::Snapshot> {
+            $crate::to_snapshot(&($crate::params_to_vec(&self.params), $(&self.$field),+))
+        }
+        fn restore(&mut self, snapshot: &$crate::Snapshot) -> $crate::Result<()> {
+            let params: Vec<f64>;
+            (params, $(self.$field),+) = $crate::from_snapshot(snapshot)?;
+            $crate::params_from_vec(&mut self.params, &params)?;
+            $crate::Env::params_changed(self);
+            Ok(())
+        }
+    };
+}
+pub(crate) use snapshot_methods;
+
+/// A parameter struct's values in [`PhysicalParams::specs`] order (for snapshots).
+pub fn params_to_vec<P: PhysicalParams + ?Sized>(p: &P) -> Vec<f64> {
+    p.specs().iter().map(|s| p.get(s.name).unwrap_or(f64::NAN)).collect()
+}
+
+/// Writes values made by [`params_to_vec`] back, with range checks.
+pub fn params_from_vec<P: PhysicalParams + ?Sized>(p: &mut P, values: &[f64]) -> Result<()> {
+    let specs = p.specs();
+    if specs.len() != values.len() {
+        return Err(EnvError::Snapshot(format!("expected {} parameters, got {}", specs.len(), values.len())));
+    }
+    specs.iter().zip(values).try_for_each(|(s, &v)| p.set(s.name, v))
 }
 
 /// Where an episode stands; each environment keeps one to refuse misuse.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Phase {
     /// Never reset.
     #[default]
@@ -284,6 +343,10 @@ pub trait DynEnv: Send {
     fn max_episode_steps(&self) -> Option<u32>;
     /// A complete copy (state, RNG, wrapper counters): what a look-ahead shield simulates on.
     fn clone_box(&self) -> Box<dyn DynEnv>;
+    /// See [`Env::snapshot`].
+    fn snapshot(&self) -> Result<Snapshot>;
+    /// See [`Env::restore`].
+    fn restore(&mut self, snapshot: &Snapshot) -> Result<()>;
 }
 
 /// Adapts a typed [`Env`] to the object-safe [`DynEnv`] (a newtype, so that the two traits' methods
@@ -348,6 +411,12 @@ impl<E: Env + Clone + 'static> DynEnv for Dyn<E> {
     fn clone_box(&self) -> Box<dyn DynEnv> {
         Box::new(self.clone())
     }
+    fn snapshot(&self) -> Result<Snapshot> {
+        self.0.snapshot()
+    }
+    fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        self.0.restore(snapshot)
+    }
 }
 
 impl DynEnv for Box<dyn DynEnv> {
@@ -389,5 +458,11 @@ impl DynEnv for Box<dyn DynEnv> {
     }
     fn clone_box(&self) -> Box<dyn DynEnv> {
         (**self).clone_box()
+    }
+    fn snapshot(&self) -> Result<Snapshot> {
+        (**self).snapshot()
+    }
+    fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        (**self).restore(snapshot)
     }
 }

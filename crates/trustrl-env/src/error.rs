@@ -32,6 +32,9 @@ pub enum EnvError {
     /// An error raised by copy `index` of a vector environment.
     #[error("vector env copy {index}: {error}")]
     InVector { index: usize, error: Box<EnvError> },
+    /// A snapshot that this environment does not support or cannot restore.
+    #[error("snapshot: {0}")]
+    Snapshot(String),
     /// Wrong configuration of a wrapper or vector environment.
     #[error("invalid configuration: {0}")]
     InvalidConfig(String),

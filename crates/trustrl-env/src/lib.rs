@@ -7,7 +7,8 @@
 //! - [`Env`]: the typed contract (`reset` → [`Reset`], `step` → [`Step`] with reward **and cost**,
 //!   `terminated` and `truncated` kept apart, typed [`Info`]); misuse returns an [`EnvError`].
 //!   Every environment exposes its physics as a [`PhysicalParams`] struct (readable and writable by
-//!   name) and can export and restore its state.
+//!   name) and can export and restore its state; [`Env::snapshot`] captures everything (RNG and
+//!   wrapper counters too) for checkpoints that resume bit for bit.
 //! - [`Space`]: [`Discrete`], [`BoxSpace`], [`MultiDiscrete`]; sampled with an explicitly passed
 //!   [`EnvRng`].
 //! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments.
@@ -57,8 +58,8 @@ pub mod wrappers;
 
 pub use check::{check_env, CheckReport};
 pub use env::{
-    boxed, check_discrete, check_finite, Action, ActionRef, Dyn, DynEnv, Env, EpisodeSummary, Info, Observation, Phase,
-    Reset, Step, Transition,
+    boxed, check_discrete, check_finite, from_snapshot, params_from_vec, params_to_vec, to_snapshot, Action, ActionRef,
+    Dyn, DynEnv, Env, EpisodeSummary, Info, Observation, Phase, Reset, Snapshot, Step, Transition,
 };
 pub use error::{EnvError, Result};
 pub use params::{ParamSpec, PhysicalParams};

@@ -927,6 +927,67 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             .then(|| &self.out.final_obs[i * self.obs_dim..(i + 1) * self.obs_dim])
     }
 
+    /// Everything the vector's future depends on: every copy's [`DynEnv::snapshot`], pending
+    /// autoresets, the policy RNGs and the current observations (what the last step reported is not
+    /// kept). For checkpoints; [`VecEnv::restore`] puts it back.
+    pub fn snapshot(&self) -> Result<VecSnapshot> {
+        let mut s = VecSnapshot {
+            envs: Vec::with_capacity(self.n),
+            needs_reset: Vec::with_capacity(self.n),
+            policy_rngs: Vec::with_capacity(self.n),
+            obs: self.out.obs.clone(),
+            was_reset: self.was_reset,
+        };
+        let mut add = |c: &Chunk<E>| -> Result<()> {
+            for e in &c.envs {
+                s.envs.push(e.snapshot()?);
+            }
+            s.needs_reset.extend_from_slice(&c.needs_reset);
+            s.policy_rngs.extend_from_slice(&c.policy_rngs);
+            Ok(())
+        };
+        add(&self.local)?;
+        for w in &self.workers {
+            add(&w.shared.state.lock().map_err(|_| poisoned())?.chunk)?;
+        }
+        Ok(s)
+    }
+
+    /// Restores a [`VecEnv::snapshot`] of a vector of the same environments and size (any number of
+    /// threads).
+    pub fn restore(&mut self, s: &VecSnapshot) -> Result<()> {
+        let d = self.obs_dim;
+        if s.envs.len() != self.n || s.needs_reset.len() != self.n || s.policy_rngs.len() != self.n {
+            return Err(EnvError::Snapshot(format!("snapshot of {} copies, vector has {}", s.envs.len(), self.n)));
+        }
+        if s.obs.len() != self.n * d {
+            return Err(EnvError::Snapshot(format!(
+                "snapshot has {} observation values, expected {}",
+                s.obs.len(),
+                self.n * d
+            )));
+        }
+        let load = |c: &mut Chunk<E>, out: &mut Out| -> Result<()> {
+            let r = c.offset..c.offset + c.envs.len();
+            for (i, (e, snap)) in c.envs.iter_mut().zip(&s.envs[r.clone()]).enumerate() {
+                e.restore(snap).map_err(|e| EnvError::InVector { index: r.start + i, error: Box::new(e) })?;
+            }
+            c.needs_reset.copy_from_slice(&s.needs_reset[r.clone()]);
+            c.policy_rngs.clone_from_slice(&s.policy_rngs[r.clone()]);
+            out.obs.copy_from_slice(&s.obs[r.start * d..r.end * d]);
+            Ok(())
+        };
+        load(&mut self.local, &mut self.local_out)?;
+        for w in &self.workers {
+            let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
+            let st = &mut *st;
+            load(&mut st.chunk, &mut st.out)?;
+        }
+        self.out.obs.copy_from_slice(&s.obs);
+        self.was_reset = s.was_reset;
+        Ok(())
+    }
+
     /// Runs `f` on copy `i` (to read or change its parameters, export its state, …).
     pub fn with_env_mut<R>(&mut self, i: usize, f: impl FnOnce(&mut E) -> R) -> Result<R> {
         if i >= self.n {
@@ -944,6 +1005,16 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         }
         Err(EnvError::InvalidConfig(format!("copy {i} not found")))
     }
+}
+
+/// A [`VecEnv`]'s state for checkpoints; see [`VecEnv::snapshot`].
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct VecSnapshot {
+    pub envs: Vec<crate::Snapshot>,
+    pub needs_reset: Vec<bool>,
+    pub policy_rngs: Vec<EnvRng>,
+    pub obs: Vec<f32>,
+    pub was_reset: bool,
 }
 
 /// Contiguous ranges of copies, one per thread, sizes differing by at most one.

@@ -298,3 +298,46 @@ fn check_env_reports_contract_violations() {
     assert!(all.contains("not finite"), "{all}");
     assert!(all.contains("after the episode ended"), "{all}");
 }
+
+/// Steps `env` `n` times with random actions from its own RNG (resetting after episodes), returning
+/// every observation, reward and flag as bits.
+fn trace(env: &mut dyn DynEnv, n: usize) -> Vec<u64> {
+    let mut obs = obs_buf(env);
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let t = env.step_random_into(&mut obs).unwrap();
+        out.extend(obs.iter().map(|o| o.to_bits() as u64));
+        out.extend([t.reward.to_bits(), t.cost.to_bits(), t.terminated as u64, t.truncated as u64]);
+        if t.terminated || t.truncated {
+            env.reset_into(None, &mut obs).unwrap();
+        }
+    }
+    out
+}
+
+#[test]
+fn snapshots_resume_every_env_bit_for_bit_through_json() {
+    for spec in registry() {
+        let mut env = make(spec.id).unwrap();
+        let mut obs = obs_buf(env.as_ref());
+        env.reset_into(Some(7), &mut obs).unwrap();
+        // Change a parameter so the snapshot must carry it (where the env has a free one).
+        if let Some(p) = env.param_specs().iter().find(|p| p.max > p.default) {
+            let v = p.default + (p.max - p.default) * 0.01;
+            env.set_param(p.name, v).unwrap();
+        }
+        trace(env.as_mut(), 37);
+        // Through text, as a checkpoint file holds it.
+        let text = serde_json::to_string(&env.snapshot().unwrap()).unwrap();
+        let mut resumed = make(spec.id).unwrap();
+        resumed.restore(&serde_json::from_str(&text).unwrap()).unwrap();
+        assert_eq!(trace(env.as_mut(), 600), trace(resumed.as_mut(), 600), "{}", spec.id);
+    }
+}
+
+#[test]
+fn a_snapshot_of_another_env_is_a_clear_error() {
+    let cart = make("CartPole-v1").unwrap().snapshot().unwrap();
+    let mut pendulum = make("Pendulum-v1").unwrap();
+    assert!(matches!(pendulum.restore(&cart), Err(EnvError::Snapshot(_))));
+}

@@ -210,3 +210,26 @@ fn a_panicking_policy_is_an_error_not_a_hang() {
     let mut r = Rollout::default();
     assert!(v.rollout(10, &policy, &mut r).is_err());
 }
+
+#[test]
+fn a_vector_snapshot_resumes_bit_for_bit_under_any_thread_count() {
+    for mode in [Autoreset::NextStep, Autoreset::SameStep] {
+        let run = |v: &mut VecEnv, steps: usize| {
+            let mut out = Vec::new();
+            for t in 0..steps {
+                let a: Vec<usize> = (0..5).map(|i| (t * 7 + i * 3) % 2).collect();
+                v.step(VecActions::Discrete(&a)).unwrap();
+                out.extend(v.obs().iter().map(|o| o.to_bits()));
+                out.extend(v.terminated().iter().chain(v.truncated()).map(|&b| b as u32));
+            }
+            out
+        };
+        let mut v = VecEnv::make("CartPole-v1", 5, VecConfig { autoreset: mode, threads: 2 }).unwrap();
+        v.reset(Some(3)).unwrap();
+        run(&mut v, 41);
+        let text = serde_json::to_string(&v.snapshot().unwrap()).unwrap();
+        let mut resumed = VecEnv::make("CartPole-v1", 5, VecConfig { autoreset: mode, threads: 1 }).unwrap();
+        resumed.restore(&serde_json::from_str(&text).unwrap()).unwrap();
+        assert_eq!(run(&mut v, 300), run(&mut resumed, 300), "{mode:?}");
+    }
+}

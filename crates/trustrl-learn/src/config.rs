@@ -22,6 +22,12 @@ pub enum Algo {
 fn default_eval_episodes() -> usize {
     10
 }
+fn default_eval_freq() -> u64 {
+    25_000
+}
+fn default_checkpoint_freq() -> u64 {
+    50_000
+}
 
 /// A training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,9 +42,16 @@ pub struct TrainConfig {
     /// Seed of the environments, initialization and sampling; default 0.
     #[serde(default)]
     pub seed: u64,
-    /// Deterministic evaluation episodes at the end of training; default 10.
+    /// Deterministic evaluation episodes, periodic and final; default 10.
     #[serde(default = "default_eval_episodes")]
     pub eval_episodes: usize,
+    /// Environment steps between periodic evaluations (into `evaluations.csv`; 0 = only the final
+    /// one); default 25,000 (the zoo's).
+    #[serde(default = "default_eval_freq")]
+    pub eval_freq: u64,
+    /// Environment steps between checkpoints (0 = only when stopping and at the end); default 50,000.
+    #[serde(default = "default_checkpoint_freq")]
+    pub checkpoint_freq: u64,
     /// PPO hyperparameters (when `algo = "ppo"`).
     #[serde(default)]
     pub ppo: PpoConfig,

@@ -6,6 +6,7 @@
 //!
 //! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
 
+use crate::checkpoint::{load_adam, put_adam, Array, Checkpoint};
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -231,102 +232,258 @@ impl Dqn {
         seed: u64,
         mut on_train: impl FnMut(&DqnStats),
     ) -> Result<(), LearnError> {
-        let c = self.cfg.clone();
-        let d = self.obs_dim;
-        let mut env = make(env_id)?;
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D);
-        let mut buf = ReplayBuffer::new(c.buffer_size.min(total_timesteps as usize).max(1), d);
-        let (mut obs, mut next) = (vec![0.0f32; d], vec![0.0f32; d]);
-        env.reset_into(Some(seed), &mut obs)?;
-        let mut ws1 = self.q.workspace(1);
-        let b = c.batch_size;
-        let mut ws_q = self.q.workspace(b);
-        let mut ws_t = self.target.workspace(b);
-        let mut ws_q2 = self.q.workspace(b);
-        let (mut mb_obs, mut mb_next) = (vec![0.0f32; b * d], vec![0.0f32; b * d]);
-        let mut idx = vec![0usize; b];
-        let mut y = vec![0.0f32; b];
-        let mut dq = vec![0.0f32; b * self.n_actions];
-        let mut grads = vec![0.0f32; self.q.num_params()];
-        let (mut ep_ret, mut finished) = (0.0f64, Vec::new());
-        for t in 1..=total_timesteps {
-            let eps = self.epsilon(t - 1, total_timesteps);
-            let a = if t <= c.learning_starts || rng.random::<f64>() < eps {
-                rng.random_range(0..self.n_actions)
-            } else {
-                self.act(&mut ws1, &obs)?
-            };
-            let tr = env.step_into(ActionRef::Discrete(a), &mut next)?;
-            ep_ret += tr.reward;
-            buf.push(&obs, a, tr.reward as f32, &next, tr.terminated);
-            if tr.terminated || tr.truncated {
-                finished.push(ep_ret);
-                ep_ret = 0.0;
-                env.reset_into(None, &mut obs)?;
-            } else {
-                obs.copy_from_slice(&next);
+        let mut run = DqnRun::new(self, env_id, total_timesteps, seed)?;
+        while !run.finished() {
+            if let Some(stats) = run.iterate()? {
+                on_train(&stats);
             }
-            if t % c.target_update_interval == 0 {
-                polyak_update(&mut self.target.params, &self.q.params, c.tau);
-            }
-            if t % c.train_freq != 0 || t <= c.learning_starts {
-                continue;
-            }
-            // ---- training phase ----
-            let t_update = std::time::Instant::now();
-            let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
-            for _ in 0..c.gradient_steps {
-                for (j, k) in idx.iter_mut().enumerate() {
-                    *k = rng.random_range(0..buf.len());
-                    mb_obs[j * d..(j + 1) * d].copy_from_slice(&buf.obs[*k * d..(*k + 1) * d]);
-                    mb_next[j * d..(j + 1) * d].copy_from_slice(&buf.next_obs[*k * d..(*k + 1) * d]);
-                }
-                // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
-                let q_next = self.target.forward(&mut ws_t, &mb_next)?;
-                let online_next = if c.double_dqn { Some(self.q.forward(&mut ws_q2, &mb_next)?) } else { None };
-                let na = self.n_actions;
-                for (j, &k) in idx.iter().enumerate() {
-                    let online = online_next.map(|on| &on[j * na..(j + 1) * na]);
-                    y[j] = td_target(
-                        buf.rewards[k],
-                        buf.terminated[k],
-                        &q_next[j * na..(j + 1) * na],
-                        online,
-                        c.gamma as f32,
-                    );
-                }
-                // Huber loss on Q(s, a), mean over the batch.
-                let q_all = self.q.forward(&mut ws_q, &mb_obs)?;
-                dq.fill(0.0);
-                for (j, &k) in idx.iter().enumerate() {
-                    let a = buf.actions[k] as usize;
-                    let qv = q_all[j * self.n_actions + a];
-                    let diff = qv - y[j];
-                    q_sum += qv as f64;
-                    loss_sum += if diff.abs() <= 1.0 { 0.5 * diff * diff } else { diff.abs() - 0.5 } as f64;
-                    dq[j * self.n_actions + a] = diff.clamp(-1.0, 1.0) / b as f32;
-                }
-                self.q.backward(&mut ws_q, &dq, Some(&mut grads), None)?;
-                clip_grad_norm(&mut grads, c.max_grad_norm);
-                self.adam.step(&mut self.q.params, &grads);
-            }
-            let steps = c.gradient_steps.max(1) as f64;
-            let k = finished.len().max(1) as f64;
-            on_train(&DqnStats {
-                timesteps: t,
-                loss: loss_sum / steps / b as f64,
-                q_mean: q_sum / steps / b as f64,
-                epsilon: eps,
-                episode_return: if finished.is_empty() { f64::NAN } else { finished.iter().sum::<f64>() / k },
-                episodes: finished.len(),
-                gradient_steps: c.gradient_steps,
-                update_seconds: t_update.elapsed().as_secs_f64(),
-                update_flops: c.gradient_steps as f64
-                    * (self.q.train_flops(b) + self.target.forward_flops(b) * if c.double_dqn { 2.0 } else { 1.0 }),
-            });
-            finished.clear();
         }
         Ok(())
+    }
+
+    /// Writes the agent: online and target weights, Adam's moments.
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ck.put_f32("q", &self.q.params);
+        ck.put_f32("q_target", &self.target.params);
+        put_adam(ck, "adam", &self.adam);
+        Ok(())
+    }
+
+    /// Restores what [`Dqn::save`] wrote, into an agent built with the same configuration.
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        ck.load_f32("q", &mut self.q.params)?;
+        ck.load_f32("q_target", &mut self.target.params)?;
+        load_adam(ck, "adam", &mut self.adam)
+    }
+}
+
+/// A DQN training run in progress: the agent, its environment, replay buffer and exploration RNG,
+/// advanced one `train_freq` block of environment steps (and the training phase after it) at a time,
+/// so that it can be checkpointed and resumed bit for bit.
+pub struct DqnRun<'a> {
+    pub agent: &'a mut Dqn,
+    env: Box<dyn DynEnv>,
+    rng: rand_pcg::Pcg64Mcg,
+    buf: ReplayBuffer,
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    ep_ret: f64,
+    finished_returns: Vec<f64>,
+    t: u64,
+    total_timesteps: u64,
+    s: Scratch,
+}
+
+/// Minibatch buffers and workspaces (rewritten every gradient step, not checkpointed).
+struct Scratch {
+    ws1: Workspace<f32>,
+    ws_q: Workspace<f32>,
+    ws_t: Workspace<f32>,
+    ws_q2: Workspace<f32>,
+    mb_obs: Vec<f32>,
+    mb_next: Vec<f32>,
+    idx: Vec<usize>,
+    y: Vec<f32>,
+    dq: Vec<f32>,
+    grads: Vec<f32>,
+}
+
+/// The small part of a [`DqnRun`] checkpoint (the replay buffer goes into arrays).
+#[derive(Serialize, Deserialize)]
+struct DqnRunState {
+    env: trustrl_env::Snapshot,
+    rng: rand_pcg::Pcg64Mcg,
+    obs: Vec<f32>,
+    ep_ret: f64,
+    finished_returns: Vec<f64>,
+    t: u64,
+    total_timesteps: u64,
+    buffer_len: usize,
+    buffer_next: usize,
+}
+
+impl<'a> DqnRun<'a> {
+    pub fn new(agent: &'a mut Dqn, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let (d, b) = (agent.obs_dim, agent.cfg.batch_size);
+        let mut env = make(env_id)?;
+        if env.action_space().as_discrete().map(|s| s.n) != Some(agent.n_actions)
+            || env.observation_space().flat_dim() != d
+        {
+            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+        }
+        let mut obs = vec![0.0f32; d];
+        env.reset_into(Some(seed), &mut obs)?;
+        let s = Scratch {
+            ws1: agent.q.workspace(1),
+            ws_q: agent.q.workspace(b),
+            ws_t: agent.target.workspace(b),
+            ws_q2: agent.q.workspace(b),
+            mb_obs: vec![0.0; b * d],
+            mb_next: vec![0.0; b * d],
+            idx: vec![0; b],
+            y: vec![0.0; b],
+            dq: vec![0.0; b * agent.n_actions],
+            grads: vec![0.0; agent.q.num_params()],
+        };
+        Ok(DqnRun {
+            buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d),
+            agent,
+            env,
+            rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D),
+            obs,
+            next: vec![0.0; d],
+            ep_ret: 0.0,
+            finished_returns: Vec::new(),
+            t: 0,
+            total_timesteps,
+            s,
+        })
+    }
+
+    pub fn finished(&self) -> bool {
+        self.t >= self.total_timesteps
+    }
+    pub fn timesteps(&self) -> u64 {
+        self.t
+    }
+
+    /// Writes the run (agent, replay buffer, environment, RNG, counters) into `ck`.
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        self.agent.save(ck)?;
+        let b = &self.buf;
+        ck.put_f32("replay.obs", &b.obs);
+        ck.put_f32("replay.next_obs", &b.next_obs);
+        ck.put("replay.actions", Array::U32(b.actions.clone()));
+        ck.put_f32("replay.rewards", &b.rewards);
+        ck.put("replay.terminated", Array::U8(b.terminated.iter().map(|&x| x as u8).collect()));
+        ck.put_json(
+            "dqn_run",
+            &DqnRunState {
+                env: self.env.snapshot()?,
+                rng: self.rng.clone(),
+                obs: self.obs.clone(),
+                ep_ret: self.ep_ret,
+                finished_returns: self.finished_returns.clone(),
+                t: self.t,
+                total_timesteps: self.total_timesteps,
+                buffer_len: b.len,
+                buffer_next: b.next,
+            },
+        )
+    }
+
+    /// Restores what [`DqnRun::save`] wrote into a run built with the same configuration.
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        let st: DqnRunState = ck.json("dqn_run")?;
+        if st.total_timesteps != self.total_timesteps || st.obs.len() != self.obs.len() {
+            return Err(LearnError::Config("checkpoint of a different DQN run (steps or spaces differ)".into()));
+        }
+        self.agent.load(ck)?;
+        let b = &mut self.buf;
+        ck.load_f32("replay.obs", &mut b.obs)?;
+        ck.load_f32("replay.next_obs", &mut b.next_obs)?;
+        ck.load_f32("replay.rewards", &mut b.rewards)?;
+        let (acts, term) = (ck.u32("replay.actions")?, ck.u8("replay.terminated")?);
+        if acts.len() != b.capacity || term.len() != b.capacity || st.buffer_len > b.capacity {
+            return Err(LearnError::Config("checkpoint replay buffer has another capacity".into()));
+        }
+        b.actions.copy_from_slice(acts);
+        b.terminated.iter_mut().zip(term).for_each(|(d, &s)| *d = s != 0);
+        (b.len, b.next) = (st.buffer_len, st.buffer_next);
+        self.env.restore(&st.env)?;
+        (self.rng, self.obs, self.ep_ret, self.finished_returns, self.t) =
+            (st.rng, st.obs, st.ep_ret, st.finished_returns, st.t);
+        Ok(())
+    }
+
+    /// Steps the environment up to the next multiple of `train_freq` (or the end), then runs a
+    /// training phase if learning has started; returns its diagnostics.
+    pub fn iterate(&mut self) -> Result<Option<DqnStats>, LearnError> {
+        let agent = &mut *self.agent;
+        let c = agent.cfg.clone();
+        let (d, na, b) = (agent.obs_dim, agent.n_actions, c.batch_size);
+        let total = self.total_timesteps;
+        let mut eps;
+        loop {
+            self.t += 1;
+            let t = self.t;
+            eps = agent.epsilon(t - 1, total);
+            let a = if t <= c.learning_starts || self.rng.random::<f64>() < eps {
+                self.rng.random_range(0..na)
+            } else {
+                agent.act(&mut self.s.ws1, &self.obs)?
+            };
+            let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.next)?;
+            self.ep_ret += tr.reward;
+            self.buf.push(&self.obs, a, tr.reward as f32, &self.next, tr.terminated);
+            if tr.terminated || tr.truncated {
+                self.finished_returns.push(self.ep_ret);
+                self.ep_ret = 0.0;
+                self.env.reset_into(None, &mut self.obs)?;
+            } else {
+                self.obs.copy_from_slice(&self.next);
+            }
+            if t.is_multiple_of(c.target_update_interval) {
+                polyak_update(&mut agent.target.params, &agent.q.params, c.tau);
+            }
+            if t.is_multiple_of(c.train_freq) || t >= total {
+                break;
+            }
+        }
+        let t = self.t;
+        if !t.is_multiple_of(c.train_freq) || t <= c.learning_starts {
+            return Ok(None);
+        }
+        // ---- training phase ----
+        let (buf, s) = (&self.buf, &mut self.s);
+        let t_update = std::time::Instant::now();
+        let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
+        for _ in 0..c.gradient_steps {
+            for (j, k) in s.idx.iter_mut().enumerate() {
+                *k = self.rng.random_range(0..buf.len());
+                s.mb_obs[j * d..(j + 1) * d].copy_from_slice(&buf.obs[*k * d..(*k + 1) * d]);
+                s.mb_next[j * d..(j + 1) * d].copy_from_slice(&buf.next_obs[*k * d..(*k + 1) * d]);
+            }
+            // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
+            let q_next = agent.target.forward(&mut s.ws_t, &s.mb_next)?;
+            let online_next = if c.double_dqn { Some(agent.q.forward(&mut s.ws_q2, &s.mb_next)?) } else { None };
+            for (j, &k) in s.idx.iter().enumerate() {
+                let online = online_next.map(|on| &on[j * na..(j + 1) * na]);
+                s.y[j] =
+                    td_target(buf.rewards[k], buf.terminated[k], &q_next[j * na..(j + 1) * na], online, c.gamma as f32);
+            }
+            // Huber loss on Q(s, a), mean over the batch.
+            let q_all = agent.q.forward(&mut s.ws_q, &s.mb_obs)?;
+            s.dq.fill(0.0);
+            for (j, &k) in s.idx.iter().enumerate() {
+                let a = buf.actions[k] as usize;
+                let qv = q_all[j * na + a];
+                let diff = qv - s.y[j];
+                q_sum += qv as f64;
+                loss_sum += if diff.abs() <= 1.0 { 0.5 * diff * diff } else { diff.abs() - 0.5 } as f64;
+                s.dq[j * na + a] = diff.clamp(-1.0, 1.0) / b as f32;
+            }
+            agent.q.backward(&mut s.ws_q, &s.dq, Some(&mut s.grads), None)?;
+            clip_grad_norm(&mut s.grads, c.max_grad_norm);
+            agent.adam.step(&mut agent.q.params, &s.grads);
+        }
+        let steps = c.gradient_steps.max(1) as f64;
+        let fin = &mut self.finished_returns;
+        let k = fin.len().max(1) as f64;
+        let stats = DqnStats {
+            timesteps: t,
+            loss: loss_sum / steps / b as f64,
+            q_mean: q_sum / steps / b as f64,
+            epsilon: eps,
+            episode_return: if fin.is_empty() { f64::NAN } else { fin.iter().sum::<f64>() / k },
+            episodes: fin.len(),
+            gradient_steps: c.gradient_steps,
+            update_seconds: t_update.elapsed().as_secs_f64(),
+            update_flops: c.gradient_steps as f64
+                * (agent.q.train_flops(b) + agent.target.forward_flops(b) * if c.double_dqn { 2.0 } else { 1.0 }),
+        };
+        fin.clear();
+        Ok(Some(stats))
     }
 }
 

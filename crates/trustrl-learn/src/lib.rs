@@ -15,6 +15,7 @@
 //!
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`].
 
+pub mod checkpoint;
 pub mod config;
 pub mod distributions;
 pub mod dqn;

@@ -6,6 +6,7 @@
 //!
 //! Truncated episodes are bootstrapped (`r += γ·V(final_obs)`), terminated ones are not.
 
+use crate::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
 use crate::distributions::Categorical;
 use crate::gae::gae;
 use crate::LearnError;
@@ -333,119 +334,31 @@ impl Ppo {
         seed: u64,
         mut on_iteration: impl FnMut(&PpoStats),
     ) -> Result<(), LearnError> {
-        let c = self.cfg.clone();
-        let (n, t_max, d) = (c.n_envs, c.n_steps, self.obs_dim);
-        let mut venv = VecEnv::from_fn(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 }, |_| make(env_id))?;
-        if venv.action_space().as_discrete().map(|s| s.n) != Some(self.n_actions) || venv.obs_dim() != d {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
-        }
-        venv.reset(Some(seed))?;
-        // The policy sees `cur`: the observations, normalized when asked (statistics updated with
-        // every batch of observations, as VecNormalize does).
-        let mut cur = venv.obs().to_vec();
-        if let Some(st) = &mut self.obs_norm {
-            st.rms.update_batch(&cur);
-            cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
-        }
-        let mut ret_rms = RunningMeanStd::new(1, 1e-4);
-        let mut disc_ret = vec![0.0f64; n];
-        let mut disc_ret_f32 = vec![0.0f32; n];
-        let m = n * t_max;
-        let (mut obs, mut actions) = (vec![0.0f32; m * d], vec![0usize; m]);
-        let (mut logp_old, mut values, mut rewards) = (vec![0.0f32; m], vec![0.0f32; m], vec![0.0f32; m]);
-        let (mut dones, mut adv, mut ret) = (vec![false; m], vec![0.0f32; m], vec![0.0f32; m]);
-        let mut ws_a = self.actor.workspace(n.max(c.batch_size));
-        let mut ws_c = self.critic.workspace(n.max(c.batch_size));
-        let mut lp = vec![0.0f32; self.n_actions];
-        let (mut ep_ret, mut ep_cost) = (vec![0.0f64; n], vec![0.0f64; n]);
-        let iterations = (total_timesteps / m as u64).max(1);
-        let mut timesteps = 0u64;
-        for iteration in 1..=iterations {
-            // ---- rollout ----
-            let mut finished: Vec<(f64, f64)> = Vec::new();
-            for t in 0..t_max {
-                let rows = &mut obs[t * n * d..(t + 1) * n * d];
-                rows.copy_from_slice(&cur);
-                let logits = self.actor.forward(&mut ws_a, rows)?;
-                for i in 0..n {
-                    Categorical::log_probs(&logits[i * self.n_actions..(i + 1) * self.n_actions], &mut lp);
-                    let a = Categorical::sample(&lp, &mut self.rng);
-                    actions[t * n + i] = a;
-                    logp_old[t * n + i] = lp[a];
-                }
-                let v = self.critic.forward(&mut ws_c, rows)?;
-                values[t * n..(t + 1) * n].copy_from_slice(v);
-                venv.step(VecActions::Discrete(&actions[t * n..(t + 1) * n]))?;
-                cur.copy_from_slice(venv.obs());
-                if let Some(st) = &mut self.obs_norm {
-                    st.rms.update_batch(&cur);
-                    cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
-                }
-                if c.normalize_reward {
-                    for ((g, g32), &r) in disc_ret.iter_mut().zip(&mut disc_ret_f32).zip(venv.rewards()) {
-                        *g = *g * c.gamma + r;
-                        *g32 = *g as f32;
-                    }
-                    ret_rms.update_batch(&disc_ret_f32);
-                }
-                let reward_scale = if c.normalize_reward { 1.0 / (ret_rms.var[0] + 1e-8).sqrt() } else { 1.0 };
-                for i in 0..n {
-                    let k = t * n + i;
-                    rewards[k] = if c.normalize_reward {
-                        (venv.rewards()[i] * reward_scale).clamp(-c.normalize_clip, c.normalize_clip) as f32
-                    } else {
-                        venv.rewards()[i] as f32
-                    };
-                    dones[k] = venv.terminated()[i] || venv.truncated()[i];
-                    ep_ret[i] += venv.rewards()[i];
-                    ep_cost[i] += venv.costs()[i];
-                    if venv.truncated()[i] && !venv.terminated()[i] {
-                        if let Some(fo) = venv.final_obs(i) {
-                            let mut fo = fo.to_vec();
-                            if let Some(st) = &self.obs_norm {
-                                st.normalize(&mut fo);
-                            }
-                            let v_final = self.critic.forward(&mut ws_c, &fo)?[0];
-                            rewards[k] += c.gamma as f32 * v_final;
-                        }
-                    }
-                    if dones[k] {
-                        disc_ret[i] = 0.0;
-                        finished.push((ep_ret[i], ep_cost[i]));
-                        ep_ret[i] = 0.0;
-                        ep_cost[i] = 0.0;
-                    }
-                }
-            }
-            timesteps += m as u64;
-            let last_values = self.critic.forward(&mut ws_c, &cur)?.to_vec();
-            gae(&rewards, &values, &dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut adv, &mut ret);
-
-            // ---- update ----
-            let progress_remaining = 1.0 - (timesteps - m as u64) as f64 / total_timesteps as f64;
-            let lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
-            let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
-            self.opt_actor.set_lr(lr);
-            self.opt_critic.set_lr(lr);
-            let t_update = std::time::Instant::now();
-            let mut stats = self.update(&obs, &actions, &logp_old, &values, &adv, &ret, clip, &mut ws_a, &mut ws_c)?;
-            stats.update_seconds = t_update.elapsed().as_secs_f64();
-            stats.timesteps = timesteps;
-            stats.iteration = iteration as usize;
-            stats.learning_rate = lr;
-            stats.clip_range = clip as f64;
-            stats.explained_variance = explained_variance(&values, &ret);
-            stats.episodes = finished.len();
-            let k = finished.len().max(1) as f64;
-            stats.episode_return =
-                if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
-            stats.episode_cost =
-                if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
-            on_iteration(&stats);
+        let mut run = PpoRun::new(self, env_id, total_timesteps, seed)?;
+        while !run.finished() {
+            on_iteration(&run.iterate()?);
         }
         Ok(())
     }
 
+    /// Writes the agent (weights, optimizer moments, sampling RNG, observation statistics).
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ck.put_f32("actor", &self.actor.params);
+        ck.put_f32("critic", &self.critic.params);
+        put_optimizer(ck, "opt_actor", &self.opt_actor);
+        put_optimizer(ck, "opt_critic", &self.opt_critic);
+        ck.put_json("ppo", &(&self.rng, &self.obs_norm))
+    }
+
+    /// Restores what [`Ppo::save`] wrote, into an agent built with the same configuration.
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        ck.load_f32("actor", &mut self.actor.params)?;
+        ck.load_f32("critic", &mut self.critic.params)?;
+        load_optimizer(ck, "opt_actor", &mut self.opt_actor)?;
+        load_optimizer(ck, "opt_critic", &mut self.opt_critic)?;
+        (self.rng, self.obs_norm) = ck.json("ppo")?;
+        Ok(())
+    }
     #[allow(clippy::too_many_arguments)]
     fn update(
         &mut self,
@@ -572,6 +485,245 @@ impl Ppo {
             }
             None => Ok(Categorical::mode(self.actor.forward(ws, obs)?)),
         }
+    }
+}
+
+/// A PPO training run in progress: the agent, its vector of environments and everything that
+/// carries over from one iteration to the next (so that it can be checkpointed and resumed bit for
+/// bit). [`Ppo::learn`] drives one to the end; [`PpoRun::iterate`] runs one rollout + update.
+pub struct PpoRun<'a> {
+    pub agent: &'a mut Ppo,
+    venv: VecEnv,
+    /// What the policy sees next: the current observations, normalized when the agent normalizes.
+    cur: Vec<f32>,
+    /// Statistics of the discounted return, for reward normalization (VecNormalize's `ret_rms`).
+    ret_rms: RunningMeanStd,
+    disc_ret: Vec<f64>,
+    ep_ret: Vec<f64>,
+    ep_cost: Vec<f64>,
+    total_timesteps: u64,
+    iterations: u64,
+    timesteps: u64,
+    iteration: u64,
+    buf: RolloutBuffers,
+}
+
+/// The rollout storage of one iteration (rewritten every iteration, so not checkpointed).
+struct RolloutBuffers {
+    obs: Vec<f32>,
+    actions: Vec<usize>,
+    logp_old: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    dones: Vec<bool>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    disc_ret_f32: Vec<f32>,
+    lp: Vec<f32>,
+    ws_a: Workspace<f32>,
+    ws_c: Workspace<f32>,
+}
+
+/// The part of a [`PpoRun`] that is not the agent, for checkpoints.
+#[derive(Serialize, Deserialize)]
+struct PpoRunState {
+    venv: trustrl_env::vector::VecSnapshot,
+    cur: Vec<f32>,
+    ret_rms: RunningMeanStd,
+    disc_ret: Vec<f64>,
+    ep_ret: Vec<f64>,
+    ep_cost: Vec<f64>,
+    total_timesteps: u64,
+    timesteps: u64,
+    iteration: u64,
+}
+
+impl<'a> PpoRun<'a> {
+    /// Builds the environments and resets them with `seed` (copy `i` gets `seed + i`).
+    pub fn new(agent: &'a mut Ppo, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let c = agent.cfg.clone();
+        let (n, d) = (c.n_envs, agent.obs_dim);
+        let mut venv = VecEnv::from_fn(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 }, |_| make(env_id))?;
+        if venv.action_space().as_discrete().map(|s| s.n) != Some(agent.n_actions) || venv.obs_dim() != d {
+            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+        }
+        venv.reset(Some(seed))?;
+        // The policy sees `cur`: the observations, normalized when asked (statistics updated with
+        // every batch of observations, as VecNormalize does).
+        let mut cur = venv.obs().to_vec();
+        if let Some(st) = &mut agent.obs_norm {
+            st.rms.update_batch(&cur);
+            cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
+        }
+        let m = n * c.n_steps;
+        let buf = RolloutBuffers {
+            obs: vec![0.0; m * d],
+            actions: vec![0; m],
+            logp_old: vec![0.0; m],
+            values: vec![0.0; m],
+            rewards: vec![0.0; m],
+            dones: vec![false; m],
+            adv: vec![0.0; m],
+            ret: vec![0.0; m],
+            disc_ret_f32: vec![0.0; n],
+            lp: vec![0.0; agent.n_actions],
+            ws_a: agent.actor.workspace(n.max(c.batch_size)),
+            ws_c: agent.critic.workspace(n.max(c.batch_size)),
+        };
+        Ok(PpoRun {
+            agent,
+            venv,
+            cur,
+            ret_rms: RunningMeanStd::new(1, 1e-4),
+            disc_ret: vec![0.0; n],
+            ep_ret: vec![0.0; n],
+            ep_cost: vec![0.0; n],
+            total_timesteps,
+            iterations: (total_timesteps / m as u64).max(1),
+            timesteps: 0,
+            iteration: 0,
+            buf,
+        })
+    }
+
+    /// Whether every iteration has run.
+    pub fn finished(&self) -> bool {
+        self.iteration >= self.iterations
+    }
+    /// Environment steps so far.
+    pub fn timesteps(&self) -> u64 {
+        self.timesteps
+    }
+
+    /// Writes the run (agent included) into `ck`.
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        self.agent.save(ck)?;
+        ck.put_json(
+            "ppo_run",
+            &PpoRunState {
+                venv: self.venv.snapshot()?,
+                cur: self.cur.clone(),
+                ret_rms: self.ret_rms.clone(),
+                disc_ret: self.disc_ret.clone(),
+                ep_ret: self.ep_ret.clone(),
+                ep_cost: self.ep_cost.clone(),
+                total_timesteps: self.total_timesteps,
+                timesteps: self.timesteps,
+                iteration: self.iteration,
+            },
+        )
+    }
+
+    /// Restores what [`PpoRun::save`] wrote into a run built with the same configuration.
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        let s: PpoRunState = ck.json("ppo_run")?;
+        if s.total_timesteps != self.total_timesteps || s.cur.len() != self.cur.len() {
+            return Err(LearnError::Config(format!(
+                "checkpoint of a run of {} steps with {} observation values; this run: {} steps, {}",
+                s.total_timesteps,
+                s.cur.len(),
+                self.total_timesteps,
+                self.cur.len()
+            )));
+        }
+        self.agent.load(ck)?;
+        self.venv.restore(&s.venv)?;
+        (self.cur, self.ret_rms, self.disc_ret, self.ep_ret, self.ep_cost) =
+            (s.cur, s.ret_rms, s.disc_ret, s.ep_ret, s.ep_cost);
+        (self.timesteps, self.iteration) = (s.timesteps, s.iteration);
+        Ok(())
+    }
+
+    /// One iteration: a rollout of `n_steps` per copy, GAE, and the clipped-surrogate update.
+    pub fn iterate(&mut self) -> Result<PpoStats, LearnError> {
+        let agent = &mut *self.agent;
+        let c = agent.cfg.clone();
+        let (n, t_max, d, na) = (c.n_envs, c.n_steps, agent.obs_dim, agent.n_actions);
+        let m = n * t_max;
+        let b = &mut self.buf;
+        let venv = &mut self.venv;
+        self.iteration += 1;
+        // ---- rollout ----
+        let mut finished: Vec<(f64, f64)> = Vec::new();
+        for t in 0..t_max {
+            let rows = &mut b.obs[t * n * d..(t + 1) * n * d];
+            rows.copy_from_slice(&self.cur);
+            let logits = agent.actor.forward(&mut b.ws_a, rows)?;
+            for i in 0..n {
+                Categorical::log_probs(&logits[i * na..(i + 1) * na], &mut b.lp);
+                let a = Categorical::sample(&b.lp, &mut agent.rng);
+                b.actions[t * n + i] = a;
+                b.logp_old[t * n + i] = b.lp[a];
+            }
+            let v = agent.critic.forward(&mut b.ws_c, rows)?;
+            b.values[t * n..(t + 1) * n].copy_from_slice(v);
+            venv.step(VecActions::Discrete(&b.actions[t * n..(t + 1) * n]))?;
+            self.cur.copy_from_slice(venv.obs());
+            if let Some(st) = &mut agent.obs_norm {
+                st.rms.update_batch(&self.cur);
+                self.cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
+            }
+            if c.normalize_reward {
+                for ((g, g32), &r) in self.disc_ret.iter_mut().zip(&mut b.disc_ret_f32).zip(venv.rewards()) {
+                    *g = *g * c.gamma + r;
+                    *g32 = *g as f32;
+                }
+                self.ret_rms.update_batch(&b.disc_ret_f32);
+            }
+            let reward_scale = if c.normalize_reward { 1.0 / (self.ret_rms.var[0] + 1e-8).sqrt() } else { 1.0 };
+            for i in 0..n {
+                let k = t * n + i;
+                b.rewards[k] = if c.normalize_reward {
+                    (venv.rewards()[i] * reward_scale).clamp(-c.normalize_clip, c.normalize_clip) as f32
+                } else {
+                    venv.rewards()[i] as f32
+                };
+                b.dones[k] = venv.terminated()[i] || venv.truncated()[i];
+                self.ep_ret[i] += venv.rewards()[i];
+                self.ep_cost[i] += venv.costs()[i];
+                if venv.truncated()[i] && !venv.terminated()[i] {
+                    if let Some(fo) = venv.final_obs(i) {
+                        let mut fo = fo.to_vec();
+                        if let Some(st) = &agent.obs_norm {
+                            st.normalize(&mut fo);
+                        }
+                        let v_final = agent.critic.forward(&mut b.ws_c, &fo)?[0];
+                        b.rewards[k] += c.gamma as f32 * v_final;
+                    }
+                }
+                if b.dones[k] {
+                    self.disc_ret[i] = 0.0;
+                    finished.push((self.ep_ret[i], self.ep_cost[i]));
+                    self.ep_ret[i] = 0.0;
+                    self.ep_cost[i] = 0.0;
+                }
+            }
+        }
+        self.timesteps += m as u64;
+        let last_values = agent.critic.forward(&mut b.ws_c, &self.cur)?.to_vec();
+        gae(&b.rewards, &b.values, &b.dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut b.adv, &mut b.ret);
+
+        // ---- update ----
+        let progress_remaining = 1.0 - (self.timesteps - m as u64) as f64 / self.total_timesteps as f64;
+        let lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
+        let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
+        agent.opt_actor.set_lr(lr);
+        agent.opt_critic.set_lr(lr);
+        let t_update = std::time::Instant::now();
+        let mut stats =
+            agent.update(&b.obs, &b.actions, &b.logp_old, &b.values, &b.adv, &b.ret, clip, &mut b.ws_a, &mut b.ws_c)?;
+        stats.update_seconds = t_update.elapsed().as_secs_f64();
+        stats.timesteps = self.timesteps;
+        stats.iteration = self.iteration as usize;
+        stats.learning_rate = lr;
+        stats.clip_range = clip as f64;
+        stats.explained_variance = explained_variance(&b.values, &b.ret);
+        stats.episodes = finished.len();
+        let k = finished.len().max(1) as f64;
+        stats.episode_return =
+            if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
+        stats.episode_cost = if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
+        Ok(stats)
     }
 }
 

@@ -1,18 +1,28 @@
-//! A training run on disk: the resolved config, `metrics.csv` and `summary.json` in a run folder.
+//! A training run on disk. The run folder holds the resolved `config.toml`, `metrics.csv` (one row
+//! per iteration / training phase / episode), `evaluations.csv` (periodic deterministic evaluations),
+//! `checkpoint.safetensors` (see [`crate::checkpoint`]), and at the end `summary.json` and the
+//! exported policy (`policy.json` + `policy.safetensors`, see [`crate::export`]).
+//!
+//! [`run`] drives any algorithm through the same loop: advance one unit (a PPO iteration, a DQN
+//! `train_freq` block, a REINFORCE batch, a tabular episode), log it, evaluate and checkpoint when
+//! their step counts come due, stop early if asked. Resuming from a checkpoint continues bit for bit:
+//! the logs are cut back to what the checkpoint had seen and the run goes on as if never stopped.
 
+use crate::checkpoint::Checkpoint;
 use crate::config::{Algo, TrainConfig};
-use crate::dqn::Dqn;
+use crate::dqn::{Dqn, DqnRun};
 use crate::export::{self, ActionHead};
-use crate::ppo::{evaluate, Ppo, PpoStats};
-use crate::reinforce::Reinforce;
-use crate::tabular::{self, TdTarget};
+use crate::ppo::{evaluate, Ppo, PpoRun};
+use crate::reinforce::{Reinforce, ReinforceRun};
+use crate::tabular::{QTable, TabularRun, TdTarget};
 use crate::LearnError;
-use serde::Serialize;
-use std::io::Write;
+use serde::{Deserialize, Serialize};
+use std::io::{Seek, Write};
 use std::path::Path;
 use std::time::Instant;
 use trustrl_env::make;
 use trustrl_env::wrappers::ObsNormStats;
+use trustrl_nn::Mlp;
 
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -53,25 +63,201 @@ fn discrete_dims(env: &str) -> Result<(usize, usize), LearnError> {
     Ok((probe.observation_space().flat_dim(), n))
 }
 
-/// Exports `net` (an argmax policy) into the run folder and evaluates it deterministically.
-fn export_and_evaluate(
-    cfg: &TrainConfig,
-    out: &Path,
-    net: &trustrl_nn::Mlp<f32>,
-    normalize: Option<&ObsNormStats>,
-) -> Result<(f64, f64, f64), LearnError> {
-    export::write_policy(out, &cfg.env, net, &ActionHead::Argmax, normalize)?;
-    let mut ws = net.workspace(1);
-    let mut o = Vec::new();
-    let mut policy = |obs: &[f32]| {
-        o.clear();
-        o.extend_from_slice(obs);
-        if let Some(n) = normalize {
-            n.normalize(&mut o);
+/// What a policy looks like to evaluation and export.
+enum Greedy<'a> {
+    Net(&'a Mlp<f32>, Option<&'a ObsNormStats>),
+    Table(&'a QTable),
+}
+
+impl Greedy<'_> {
+    /// Deterministic evaluation over `episodes` episodes.
+    fn evaluate(&self, env: &str, episodes: usize, seed: u64) -> Result<(f64, f64, f64), LearnError> {
+        match *self {
+            Greedy::Net(net, normalize) => {
+                let mut ws = net.workspace(1);
+                let mut o = Vec::new();
+                let mut policy = |obs: &[f32]| {
+                    o.clear();
+                    o.extend_from_slice(obs);
+                    if let Some(n) = normalize {
+                        n.normalize(&mut o);
+                    }
+                    net.forward(&mut ws, &o).map(crate::distributions::Categorical::mode).unwrap_or(0)
+                };
+                evaluate(&mut policy, env, episodes, seed)
+            }
+            Greedy::Table(table) => evaluate(&mut |obs: &[f32]| table.greedy(obs[0] as usize), env, episodes, seed),
         }
-        net.forward(&mut ws, &o).map(crate::distributions::Categorical::mode).unwrap_or(0)
-    };
-    evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))
+    }
+}
+
+/// One logged unit of training.
+struct Row {
+    csv: String,
+    episode_return: f64,
+    gradient_steps: usize,
+    update_seconds: f64,
+    update_flops: f64,
+}
+
+/// A training run in progress, whatever the algorithm.
+trait Job {
+    fn finished(&self) -> bool;
+    fn timesteps(&self) -> u64;
+    /// The `metrics.csv` header.
+    fn header(&self) -> &'static str;
+    /// Advances one unit; `None` when it logged nothing (DQN before learning starts).
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError>;
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError>;
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError>;
+    fn greedy(&self) -> Greedy<'_>;
+}
+
+fn csv(values: &[&dyn std::fmt::Display]) -> String {
+    values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+}
+
+impl Job for PpoRun<'_> {
+    fn finished(&self) -> bool {
+        PpoRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        PpoRun::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s"
+    }
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        let s = self.iterate()?;
+        let sps = s.timesteps as f64 / elapsed_s.max(1e-9);
+        Ok(Some(Row {
+            csv: csv(&[
+                &s.timesteps,
+                &s.iteration,
+                &s.episode_return,
+                &s.episode_cost,
+                &s.episodes,
+                &s.learning_rate,
+                &s.clip_range,
+                &s.pg_loss,
+                &s.value_loss,
+                &s.entropy,
+                &s.approx_kl,
+                &s.clip_frac,
+                &s.explained_variance,
+                &sps,
+            ]),
+            episode_return: s.episode_return,
+            gradient_steps: s.gradient_steps,
+            update_seconds: s.update_seconds,
+            update_flops: s.update_flops,
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        PpoRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        PpoRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        Greedy::Net(&self.agent.actor, self.agent.obs_norm.as_ref())
+    }
+}
+
+impl Job for DqnRun<'_> {
+    fn finished(&self) -> bool {
+        DqnRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        DqnRun::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s"
+    }
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        Ok(self.iterate()?.map(|s| {
+            let sps = s.timesteps as f64 / elapsed_s.max(1e-9);
+            Row {
+                csv: csv(&[&s.timesteps, &s.episode_return, &s.episodes, &s.loss, &s.q_mean, &s.epsilon, &sps]),
+                episode_return: s.episode_return,
+                gradient_steps: s.gradient_steps,
+                update_seconds: s.update_seconds,
+                update_flops: s.update_flops,
+            }
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        DqnRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        DqnRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        Greedy::Net(&self.agent.q, None)
+    }
+}
+
+impl Job for ReinforceRun<'_> {
+    fn finished(&self) -> bool {
+        ReinforceRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        ReinforceRun::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "timesteps,update,episode_return,baseline_loss,entropy,steps_per_s"
+    }
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        let s = self.iterate()?;
+        let sps = s.timesteps as f64 / elapsed_s.max(1e-9);
+        Ok(Some(Row {
+            csv: csv(&[&s.timesteps, &s.updates, &s.episode_return, &s.baseline_loss, &s.entropy, &sps]),
+            episode_return: s.episode_return,
+            gradient_steps: 1,
+            update_seconds: 0.0,
+            update_flops: 0.0,
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ReinforceRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        ReinforceRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        Greedy::Net(&self.agent.policy, None)
+    }
+}
+
+impl Job for TabularRun {
+    fn finished(&self) -> bool {
+        TabularRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        TabularRun::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "episode,timesteps,episode_return,episode_cost,length,epsilon,alpha"
+    }
+    fn advance(&mut self, _elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        let e = self.iterate()?;
+        Ok(Some(Row {
+            csv: csv(&[&e.episode, &e.timesteps, &e.ret, &e.cost, &e.length, &e.epsilon, &e.alpha]),
+            episode_return: e.ret,
+            gradient_steps: e.length,
+            update_seconds: 0.0,
+            update_flops: 0.0,
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        TabularRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        TabularRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        Greedy::Table(&self.table)
+    }
 }
 
 /// One line of progress, for any algorithm.
@@ -83,107 +269,74 @@ pub struct Progress {
     pub steps_per_s: f64,
 }
 
-/// Trains per `cfg`, writing into `out` (created if missing): the resolved `config.toml`,
-/// `metrics.csv` and `summary.json`. `progress` is called as training goes.
-pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress)) -> Result<Summary, LearnError> {
-    std::fs::create_dir_all(out).map_err(io(out))?;
-    write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
-    let metrics_path = out.join("metrics.csv");
-    let mut metrics = std::io::BufWriter::new(std::fs::File::create(&metrics_path).map_err(io(&metrics_path))?);
-    let t0 = Instant::now();
-    let (mut update_s, mut update_flops) = (0.0f64, 0.0f64);
-    let mut write_err = None;
-    let mut line = |m: &mut dyn Write, text: String| {
-        if let Err(e) = writeln!(m, "{text}") {
-            write_err.get_or_insert(e);
-        }
-    };
-    let (eval, env_steps, updates, train_s) = match cfg.algo {
+/// How [`run`] runs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunOptions {
+    /// Continue from the run folder's checkpoint (the folder's `config.toml` must match the config).
+    pub resume: bool,
+    /// Stop, with a checkpoint, once this many environment steps are done (at the end of that unit).
+    pub stop_at: Option<u64>,
+}
+
+/// How a [`run`] ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Finished(Summary),
+    /// Stopped by [`RunOptions::stop_at`]; resume with [`RunOptions::resume`].
+    Stopped {
+        timesteps: u64,
+    },
+}
+
+/// The driver's own counters, kept in checkpoints.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct DriverState {
+    /// Bytes of `metrics.csv` / `evaluations.csv` written when the checkpoint was taken.
+    metrics_bytes: u64,
+    evaluations_bytes: u64,
+    updates: usize,
+    update_seconds: f64,
+    update_flops: f64,
+    /// Training wall-clock before this process (resumed runs).
+    elapsed_s: f64,
+    /// The config the run was started with, as TOML: resuming under another is refused.
+    config: String,
+}
+
+/// Trains per `cfg` to the end, from scratch, writing into `out` (created if missing).
+pub fn train(cfg: &TrainConfig, out: &Path, progress: impl FnMut(&Progress)) -> Result<Summary, LearnError> {
+    match run(cfg, out, &RunOptions::default(), progress)? {
+        Outcome::Finished(s) => Ok(s),
+        Outcome::Stopped { timesteps } => Err(LearnError::Io(format!("stopped at {timesteps} steps"))),
+    }
+}
+
+/// Trains per `cfg` into the run folder `out` (see the module docs); `progress` is called after
+/// every logged unit.
+pub fn run(
+    cfg: &TrainConfig,
+    out: &Path,
+    opts: &RunOptions,
+    progress: impl FnMut(&Progress),
+) -> Result<Outcome, LearnError> {
+    let seed = cfg.seed;
+    match cfg.algo {
         Algo::Ppo | Algo::A2c => {
             let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
-            line(
-                &mut metrics,
-                "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s".into(),
-            );
             let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
-            let mut agent = Ppo::new(on_policy.clone(), obs_dim, n_actions, cfg.seed)?;
-            let mut iterations = 0usize;
-            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s: &PpoStats| {
-                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
-                iterations = s.iteration;
-                update_s += s.update_seconds;
-                update_flops += s.update_flops;
-                line(
-                    &mut metrics,
-                    format!(
-                        "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                        s.timesteps,
-                        s.iteration,
-                        s.episode_return,
-                        s.episode_cost,
-                        s.episodes,
-                        s.learning_rate,
-                        s.clip_range,
-                        s.pg_loss,
-                        s.value_loss,
-                        s.entropy,
-                        s.approx_kl,
-                        s.clip_frac,
-                        s.explained_variance,
-                        sps
-                    ),
-                );
-                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
-            })?;
-            let train_s = t0.elapsed().as_secs_f64();
-            let batch = on_policy.n_envs * on_policy.n_steps;
-            let env_steps = (cfg.total_timesteps / batch as u64).max(1) * batch as u64;
-            let eval = export_and_evaluate(cfg, out, &agent.actor, agent.obs_norm.as_ref())?;
-            (eval, env_steps, iterations * on_policy.n_epochs * batch.div_ceil(on_policy.batch_size), train_s)
+            let mut agent = Ppo::new(on_policy, obs_dim, n_actions, seed)?;
+            drive(cfg, out, opts, &mut PpoRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::Reinforce => {
-            line(&mut metrics, "timesteps,update,episode_return,baseline_loss,entropy,steps_per_s".into());
             let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
-            let mut agent = Reinforce::new(cfg.reinforce.clone(), obs_dim, n_actions, cfg.seed)?;
-            let (mut steps, mut updates) = (0u64, 0usize);
-            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
-                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
-                (steps, updates) = (s.timesteps, s.updates);
-                line(
-                    &mut metrics,
-                    format!(
-                        "{},{},{},{},{},{}",
-                        s.timesteps, s.updates, s.episode_return, s.baseline_loss, s.entropy, sps
-                    ),
-                );
-                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
-            })?;
-            let train_s = t0.elapsed().as_secs_f64();
-            let eval = export_and_evaluate(cfg, out, &agent.policy, None)?;
-            (eval, steps, updates, train_s)
+            let mut agent = Reinforce::new(cfg.reinforce.clone(), obs_dim, n_actions, seed)?;
+            let mut job = ReinforceRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?;
+            drive(cfg, out, opts, &mut job, progress)
         }
         Algo::Dqn => {
-            line(&mut metrics, "timesteps,episode_return,episodes,loss,q_mean,epsilon,steps_per_s".into());
             let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
-            let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, cfg.seed)?;
-            let mut updates = 0usize;
-            agent.learn(&cfg.env, cfg.total_timesteps, cfg.seed, |s| {
-                let sps = s.timesteps as f64 / t0.elapsed().as_secs_f64();
-                updates += s.gradient_steps;
-                update_s += s.update_seconds;
-                update_flops += s.update_flops;
-                line(
-                    &mut metrics,
-                    format!(
-                        "{},{},{},{},{},{},{}",
-                        s.timesteps, s.episode_return, s.episodes, s.loss, s.q_mean, s.epsilon, sps
-                    ),
-                );
-                progress(&Progress { timesteps: s.timesteps, episode_return: s.episode_return, steps_per_s: sps });
-            })?;
-            let train_s = t0.elapsed().as_secs_f64();
-            let eval = export_and_evaluate(cfg, out, &agent.q, None)?;
-            (eval, cfg.total_timesteps, updates, train_s)
+            let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, seed)?;
+            drive(cfg, out, opts, &mut DqnRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {
             let target = match cfg.algo {
@@ -191,31 +344,134 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
                 Algo::Sarsa => TdTarget::Sarsa,
                 _ => TdTarget::ExpectedSarsa,
             };
-            line(&mut metrics, "episode,timesteps,episode_return,episode_cost,length,epsilon,alpha".into());
-            let mut steps = 0;
-            let table = tabular::train(target, &cfg.tabular, &cfg.env, cfg.total_timesteps, cfg.seed, |e| {
-                steps = e.timesteps;
-                line(
-                    &mut metrics,
-                    format!(
-                        "{},{},{},{},{},{},{}",
-                        e.episode, e.timesteps, e.ret, e.cost, e.length, e.epsilon, e.alpha
-                    ),
-                );
-                let sps = e.timesteps as f64 / t0.elapsed().as_secs_f64();
-                progress(&Progress { timesteps: e.timesteps, episode_return: e.ret, steps_per_s: sps });
-            })?;
-            let train_s = t0.elapsed().as_secs_f64();
-            let mut policy = |obs: &[f32]| table.greedy(obs[0] as usize);
-            let eval = evaluate(&mut policy, &cfg.env, cfg.eval_episodes, cfg.seed.wrapping_add(1_000_000))?;
-            (eval, steps, steps as usize, train_s)
+            let mut job = TabularRun::new(target, &cfg.tabular, &cfg.env, cfg.total_timesteps, seed)?;
+            drive(cfg, out, opts, &mut job, progress)
         }
-    };
-    if let Some(e) = write_err {
-        return Err(io(&metrics_path)(e));
     }
-    metrics.flush().map_err(io(&metrics_path))?;
-    let (mean, std, cost) = eval;
+}
+
+/// An append-only CSV log that can be cut back to a checkpoint's length.
+struct Log {
+    path: std::path::PathBuf,
+    w: std::io::BufWriter<std::fs::File>,
+    err: Option<std::io::Error>,
+}
+
+impl Log {
+    /// Opens `path`: fresh with `header`, or cut back to `keep` bytes when resuming.
+    fn open(path: std::path::PathBuf, header: &str, keep: Option<u64>) -> Result<Self, LearnError> {
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .write(true)
+            .truncate(keep.is_none())
+            .open(&path)
+            .map_err(io(&path))?;
+        if let Some(n) = keep {
+            f.set_len(n).map_err(io(&path))?;
+            f.seek(std::io::SeekFrom::End(0)).map_err(io(&path))?;
+        }
+        let mut log = Log { path, w: std::io::BufWriter::new(f), err: None };
+        if keep.is_none() {
+            log.line(header);
+        }
+        Ok(log)
+    }
+    fn line(&mut self, text: &str) {
+        if let Err(e) = writeln!(self.w, "{text}") {
+            self.err.get_or_insert(e);
+        }
+    }
+    /// Flushes and returns the file's length.
+    fn flush(&mut self) -> Result<u64, LearnError> {
+        if let Some(e) = self.err.take() {
+            return Err(io(&self.path)(e));
+        }
+        self.w.flush().map_err(io(&self.path))?;
+        self.w.get_ref().metadata().map(|m| m.len()).map_err(io(&self.path))
+    }
+}
+
+fn drive(
+    cfg: &TrainConfig,
+    out: &Path,
+    opts: &RunOptions,
+    job: &mut dyn Job,
+    mut progress: impl FnMut(&Progress),
+) -> Result<Outcome, LearnError> {
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let config = cfg.to_toml();
+    let mut st = DriverState { config: config.clone(), ..DriverState::default() };
+    let resumed = if opts.resume {
+        let ck = Checkpoint::read(out)?;
+        st = ck.json("driver")?;
+        if st.config != config {
+            return Err(LearnError::Config(format!(
+                "{}: the checkpoint was written under another config; resume with the run folder's config.toml",
+                out.display()
+            )));
+        }
+        job.load(&ck)?;
+        true
+    } else {
+        write_atomic(&out.join("config.toml"), config.as_bytes())?;
+        false
+    };
+    let mut metrics = Log::open(out.join("metrics.csv"), job.header(), resumed.then_some(st.metrics_bytes))?;
+    let mut evals = Log::open(
+        out.join("evaluations.csv"),
+        "timesteps,eval_mean_return,eval_std_return,eval_mean_cost",
+        resumed.then_some(st.evaluations_bytes),
+    )?;
+    let eval_seed = cfg.seed.wrapping_add(1_000_000);
+    let t0 = Instant::now();
+    let elapsed = |st: &DriverState| st.elapsed_s + t0.elapsed().as_secs_f64();
+    let save = |job: &dyn Job, st: &mut DriverState, metrics: &mut Log, evals: &mut Log| -> Result<(), LearnError> {
+        st.metrics_bytes = metrics.flush()?;
+        st.evaluations_bytes = evals.flush()?;
+        let mut ck = Checkpoint::new();
+        job.save(&mut ck)?;
+        let mut saved = st.clone();
+        saved.elapsed_s = elapsed(st);
+        ck.put_json("driver", &saved)?;
+        ck.write(out)
+    };
+    // A step count `every` comes due when a unit crosses one of its multiples.
+    let due = |every: u64, before: u64, now: u64| every > 0 && now / every > before / every;
+    while !job.finished() {
+        let before = job.timesteps();
+        if let Some(row) = job.advance(elapsed(&st))? {
+            metrics.line(&row.csv);
+            st.updates += row.gradient_steps;
+            st.update_seconds += row.update_seconds;
+            st.update_flops += row.update_flops;
+            let now = job.timesteps();
+            progress(&Progress {
+                timesteps: now,
+                episode_return: row.episode_return,
+                steps_per_s: now as f64 / elapsed(&st),
+            });
+        }
+        let now = job.timesteps();
+        if due(cfg.eval_freq, before, now) {
+            let (m, s, c) = job.greedy().evaluate(&cfg.env, cfg.eval_episodes, eval_seed)?;
+            evals.line(&csv(&[&now, &m, &s, &c]));
+        }
+        if due(cfg.checkpoint_freq, before, now) {
+            save(job, &mut st, &mut metrics, &mut evals)?;
+        }
+        if opts.stop_at.is_some_and(|s| now >= s) && !job.finished() {
+            save(job, &mut st, &mut metrics, &mut evals)?;
+            return Ok(Outcome::Stopped { timesteps: now });
+        }
+    }
+    let train_s = elapsed(&st);
+    save(job, &mut st, &mut metrics, &mut evals)?;
+    let greedy = job.greedy();
+    if let Greedy::Net(net, normalize) = greedy {
+        export::write_policy(out, &cfg.env, net, &ActionHead::Argmax, normalize)?;
+    }
+    let (mean, std, cost) = greedy.evaluate(&cfg.env, cfg.eval_episodes, eval_seed)?;
+    let env_steps = job.timesteps();
     let summary = Summary {
         env: cfg.env.clone(),
         algo: toml::Value::try_from(cfg.algo).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
@@ -225,14 +481,14 @@ pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(&Progress))
         eval_mean_cost: cost,
         eval_episodes: cfg.eval_episodes,
         env_steps,
-        wall_clock_s: t0.elapsed().as_secs_f64(),
+        wall_clock_s: elapsed(&st),
         train_wall_clock_s: train_s,
         steps_per_s: env_steps as f64 / train_s,
-        updates,
-        update_seconds: update_s,
-        update_gflops: if update_s > 0.0 { update_flops / update_s / 1e9 } else { 0.0 },
+        updates: st.updates,
+        update_seconds: st.update_seconds,
+        update_gflops: if st.update_seconds > 0.0 { st.update_flops / st.update_seconds / 1e9 } else { 0.0 },
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
-    Ok(summary)
+    Ok(Outcome::Finished(summary))
 }

@@ -4,6 +4,7 @@
 //! Targets bootstrap from the next state unless the step terminated; a truncated step (time limit)
 //! still bootstraps, since the state it reached has value.
 
+use crate::checkpoint::Checkpoint;
 use crate::ppo::Schedule;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
@@ -125,42 +126,126 @@ pub fn train(
     seed: u64,
     mut on_episode: impl FnMut(&EpisodeLog),
 ) -> Result<QTable, LearnError> {
-    cfg.validate()?;
-    let mut env = make(env_id)?;
-    let n_states =
-        env.observation_space().as_discrete().map(|d| d.n).ok_or_else(|| {
+    let mut run = TabularRun::new(target, cfg, env_id, total_timesteps, seed)?;
+    while !run.finished() {
+        on_episode(&run.iterate()?);
+    }
+    Ok(run.table)
+}
+
+/// A tabular training run in progress, advanced one episode at a time.
+pub struct TabularRun {
+    pub table: QTable,
+    target: TdTarget,
+    cfg: TabularConfig,
+    env: Box<dyn DynEnv>,
+    rng: rand_pcg::Pcg64Mcg,
+    obs: [f32; 1],
+    t: u64,
+    episode: usize,
+    total_timesteps: u64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TabularRunState {
+    env: trustrl_env::Snapshot,
+    rng: rand_pcg::Pcg64Mcg,
+    obs: [f32; 1],
+    t: u64,
+    episode: usize,
+    total_timesteps: u64,
+}
+
+impl TabularRun {
+    pub fn new(
+        target: TdTarget,
+        cfg: &TabularConfig,
+        env_id: &str,
+        total_timesteps: u64,
+        seed: u64,
+    ) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        let mut env = make(env_id)?;
+        let n_states = env.observation_space().as_discrete().map(|d| d.n).ok_or_else(|| {
             LearnError::Config(format!("{env_id}: tabular methods need a discrete observation space"))
         })?;
-    let n_actions = env
-        .action_space()
-        .as_discrete()
-        .map(|d| d.n)
-        .ok_or_else(|| LearnError::Config(format!("{env_id}: tabular methods need a discrete action space")))?;
-    let mut table = QTable { n_states, n_actions, q: vec![cfg.initial_q; n_states * n_actions] };
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x7AB1E);
-    let mut obs = [0.0f32];
-    let mut t = 0u64;
-    let mut episode = 0usize;
-    env.reset_into(Some(seed), &mut obs)?;
-    while t < total_timesteps {
-        let remaining = 1.0 - t as f64 / total_timesteps as f64;
+        let n_actions = env
+            .action_space()
+            .as_discrete()
+            .map(|d| d.n)
+            .ok_or_else(|| LearnError::Config(format!("{env_id}: tabular methods need a discrete action space")))?;
+        let table = QTable { n_states, n_actions, q: vec![cfg.initial_q; n_states * n_actions] };
+        let mut obs = [0.0f32];
+        env.reset_into(Some(seed), &mut obs)?;
+        Ok(TabularRun {
+            table,
+            target,
+            cfg: cfg.clone(),
+            env,
+            rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x7AB1E),
+            obs,
+            t: 0,
+            episode: 0,
+            total_timesteps,
+        })
+    }
+
+    pub fn finished(&self) -> bool {
+        self.t >= self.total_timesteps
+    }
+    pub fn timesteps(&self) -> u64 {
+        self.t
+    }
+
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ck.put_f64("q", &self.table.q);
+        ck.put_json(
+            "tabular_run",
+            &TabularRunState {
+                env: self.env.snapshot()?,
+                rng: self.rng.clone(),
+                obs: self.obs,
+                t: self.t,
+                episode: self.episode,
+                total_timesteps: self.total_timesteps,
+            },
+        )
+    }
+
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        let st: TabularRunState = ck.json("tabular_run")?;
+        let q = ck.f64("q")?;
+        if st.total_timesteps != self.total_timesteps || q.len() != self.table.q.len() {
+            return Err(LearnError::Config("checkpoint of a different tabular run (steps or table size)".into()));
+        }
+        self.table.q.copy_from_slice(q);
+        self.env.restore(&st.env)?;
+        (self.rng, self.obs, self.t, self.episode) = (st.rng, st.obs, st.t, st.episode);
+        Ok(())
+    }
+
+    /// Runs one episode (cut short at the end of the budget), learning online at every step.
+    pub fn iterate(&mut self) -> Result<EpisodeLog, LearnError> {
+        let (cfg, table, total) = (&self.cfg, &mut self.table, self.total_timesteps);
+        let n_actions = table.n_actions;
+        let remaining = 1.0 - self.t as f64 / total as f64;
         let (eps, alpha) =
             (cfg.epsilon_schedule.at(cfg.epsilon, remaining), cfg.alpha_schedule.at(cfg.alpha, remaining));
-        let mut s = index(&obs);
-        let mut a = table.epsilon_greedy(s, eps, &mut rng);
+        let mut s = index(&self.obs);
+        let mut a = table.epsilon_greedy(s, eps, &mut self.rng);
         let (mut ret, mut cost, mut len) = (0.0, 0.0, 0usize);
         loop {
-            let tr = env.step_into(ActionRef::Discrete(a), &mut obs)?;
-            t += 1;
+            let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.obs)?;
+            self.t += 1;
             len += 1;
             ret += tr.reward;
             cost += tr.cost;
-            let s2 = index(&obs);
-            let a2 = table.epsilon_greedy(s2, eps, &mut rng);
+            let s2 = index(&self.obs);
+            let a2 = table.epsilon_greedy(s2, eps, &mut self.rng);
             let next = if tr.terminated {
                 0.0
             } else {
-                match target {
+                match self.target {
                     TdTarget::QLearning => table.row(s2)[table.greedy(s2)],
                     TdTarget::Sarsa => table.row(s2)[a2],
                     TdTarget::ExpectedSarsa => table.expected(s2, eps),
@@ -168,14 +253,13 @@ pub fn train(
             };
             let q = &mut table.q[s * n_actions + a];
             *q += alpha * (tr.reward + cfg.gamma * next - *q);
-            if tr.terminated || tr.truncated || t >= total_timesteps {
+            if tr.terminated || tr.truncated || self.t >= total {
                 break;
             }
             (s, a) = (s2, a2);
         }
-        episode += 1;
-        on_episode(&EpisodeLog { episode, timesteps: t, ret, cost, length: len, epsilon: eps, alpha });
-        env.reset_into(None, &mut obs)?;
+        self.episode += 1;
+        self.env.reset_into(None, &mut self.obs)?;
+        Ok(EpisodeLog { episode: self.episode, timesteps: self.t, ret, cost, length: len, epsilon: eps, alpha })
     }
-    Ok(table)
 }

@@ -7,8 +7,17 @@ use trustrl_learn::LearnError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Training config (TOML), e.g. configs/ppo-cartpole.toml.
-    config: PathBuf,
+    /// Training config (TOML), e.g. configs/ppo-cartpole.toml; not with --resume.
+    #[arg(required_unless_present = "resume", conflicts_with = "resume")]
+    config: Option<PathBuf>,
+    /// Continue the run in this folder from its checkpoint (ends bit for bit where an uninterrupted
+    /// run would).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["seed", "out", "set"])]
+    resume: Option<PathBuf>,
+    /// Stop (writing a checkpoint) once this many environment steps are done; continue later with
+    /// --resume.
+    #[arg(long, value_name = "STEPS")]
+    stop_at: Option<u64>,
     /// Seed (overrides the config's).
     #[arg(long)]
     seed: Option<u64>,
@@ -21,9 +30,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let text = match std::fs::read_to_string(&a.config) {
+    let config_path = match (&a.config, &a.resume) {
+        (Some(c), _) => c.clone(),
+        (None, Some(dir)) => dir.join("config.toml"),
+        (None, None) => return usage("give a config file or --resume RUN_DIR".to_string()),
+    };
+    let text = match std::fs::read_to_string(&config_path) {
         Ok(t) => t,
-        Err(e) => return usage(format!("cannot read {}: {e}", a.config.display())),
+        Err(e) => return usage(format!("cannot read {}: {e}", config_path.display())),
     };
     let mut overrides = a.set.clone();
     if let Some(s) = a.seed {
@@ -31,16 +45,21 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     }
     let cfg = match TrainConfig::from_toml(&text, &overrides) {
         Ok(c) => c,
-        Err(e) => return usage(format!("{}: {}", a.config.display(), e.to_string().replace('\n', " "))),
+        Err(e) => return usage(format!("{}: {}", config_path.display(), e.to_string().replace('\n', " "))),
     };
-    let stem = a.config.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
-    let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)));
+    let stem = config_path.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
+    let out = match (&a.resume, a.out) {
+        (Some(dir), _) => dir.clone(),
+        (None, Some(o)) => o,
+        (None, None) => PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)),
+    };
+    let opts = trustrl_learn::run::RunOptions { resume: a.resume.is_some(), stop_at: a.stop_at };
     let total = cfg.total_timesteps;
     // A live progress line on a terminal; elsewhere a line every tenth of the run.
     let tty = std::io::stderr().is_terminal();
     let (mut recent, mut next_report, mut last_draw) =
         (std::collections::VecDeque::new(), total / 10, std::time::Instant::now());
-    let summary = trustrl_learn::run::train(&cfg, &out, |s| {
+    let outcome = trustrl_learn::run::run(&cfg, &out, &opts, |s| {
         let sps = s.steps_per_s;
         if !s.episode_return.is_nan() {
             recent.push_back(s.episode_return);
@@ -70,6 +89,16 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if tty {
         eprintln!();
     }
+    let summary = match outcome {
+        trustrl_learn::run::Outcome::Finished(s) => s,
+        trustrl_learn::run::Outcome::Stopped { timesteps } => {
+            println!(
+                "stopped after {timesteps} steps with a checkpoint; continue with: trustrl train --resume {}",
+                out.display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+    };
     println!(
         "{} {} seed {}: eval return {:.1} ± {:.1} over {} episodes; {} steps in {:.2} s ({:.0} steps/s); run folder {}",
         summary.algo,

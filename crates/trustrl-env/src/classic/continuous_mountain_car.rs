@@ -123,6 +123,7 @@ impl Env for MountainCarContinuous {
     type Params = MountainCarContinuousParams;
 
     common_env_methods!(MountainCarContinuousParams, [f32; 2], [f32; 1]; custom set_state);
+    crate::env::snapshot_methods!(state, single, phase, rng);
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; 2]>> {
         reseed(&mut self.rng, seed);

@@ -31,15 +31,23 @@ pub(crate) fn reseed(rng: &mut EnvRng, seed: Option<u64>) {
 /// The [`crate::Env`] methods every classic-control environment implements alike, over its fields
 /// `params`, `state`, `phase`, `rng`, `observation_space`, `action_space` and its method `obs()`.
 macro_rules! common_env_methods {
-    ($params:ty, $obs:ty, $act:ty) => {
-        common_env_methods!($params, $obs, $act; custom set_state);
+    ($params:ty, $obs:ty, $act:ty; snapshot $($field:ident),+) => {
         fn set_state(&mut self, state: &[f64]) -> Result<()> {
             self.state = super::state_array(state)?;
             self.phase = Phase::Running;
             Ok(())
         }
+        crate::env::snapshot_methods!($($field),+);
+        common_env_methods!($params, $obs, $act; base);
     };
+    ($params:ty, $obs:ty, $act:ty) => {
+        common_env_methods!($params, $obs, $act; snapshot state, phase, rng);
+    };
+    // The caller writes `set_state`, `snapshot` and `restore`.
     ($params:ty, $obs:ty, $act:ty; custom set_state) => {
+        common_env_methods!($params, $obs, $act; base);
+    };
+    ($params:ty, $obs:ty, $act:ty; base) => {
         fn observation_space(&self) -> &Space {
             &self.observation_space
         }

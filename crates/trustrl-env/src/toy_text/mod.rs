@@ -171,4 +171,5 @@ impl<M: TabularModel> Env for Tabular<M> {
     fn sample_action(&mut self) -> usize {
         self.rng.random_range(0..self.table.n_actions)
     }
+    crate::env::snapshot_methods!(s, phase, rng);
 }

@@ -1,5 +1,5 @@
 use super::{ActOf, ObsOf, Wrapper};
-use crate::{Env, EpisodeSummary, Reset, Result, Step};
+use crate::{from_snapshot, to_snapshot, Env, EpisodeSummary, Reset, Result, Snapshot, Step};
 use std::collections::VecDeque;
 
 /// Records each episode's return, cost and length (Gymnasium's `RecordEpisodeStatistics`, plus cost).
@@ -57,5 +57,13 @@ impl<E: Env> Wrapper for EpisodeStats<E> {
             self.current = EpisodeSummary::default();
         }
         Ok(s)
+    }
+    fn on_snapshot(&self) -> Result<Snapshot> {
+        to_snapshot(&(self.env.snapshot()?, &self.current, &self.recent, &self.episodes))
+    }
+    fn on_restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let inner: Snapshot;
+        (inner, self.current, self.recent, self.episodes) = from_snapshot(snapshot)?;
+        self.env.restore(&inner)
     }
 }

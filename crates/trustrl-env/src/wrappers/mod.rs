@@ -34,7 +34,7 @@ pub use episode_stats::EpisodeStats;
 pub use normalize::{NormalizeObservation, NormalizeReward, ObsNormStats, RunningMeanStd};
 pub use time_limit::TimeLimit;
 
-use crate::{Env, Reset, Result, Space, Step};
+use crate::{Env, Reset, Result, Snapshot, Space, Step};
 
 /// Implements [`Wrapper`]'s `Inner`, `inner` and `inner_mut` for a wrapper whose inner environment
 /// is the field `env` of type `E`.
@@ -90,6 +90,14 @@ pub trait Wrapper: Send {
     fn wrapped_sample_action(&mut self) -> ActOf<Self> {
         self.inner_mut().sample_action()
     }
+    /// A wrapper with state of its own (counters, statistics) must include it here and in
+    /// [`Wrapper::on_restore`], or resumed runs diverge.
+    fn on_snapshot(&self) -> Result<Snapshot> {
+        self.inner().snapshot()
+    }
+    fn on_restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        self.inner_mut().restore(snapshot)
+    }
 }
 
 impl<W: Wrapper> Env for W {
@@ -133,5 +141,11 @@ impl<W: Wrapper> Env for W {
     }
     fn max_episode_steps(&self) -> Option<u32> {
         self.wrapped_max_episode_steps()
+    }
+    fn snapshot(&self) -> Result<Snapshot> {
+        self.on_snapshot()
+    }
+    fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        self.on_restore(snapshot)
     }
 }

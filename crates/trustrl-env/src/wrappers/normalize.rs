@@ -1,5 +1,5 @@
 use super::{ActOf, ObsOf, Wrapper};
-use crate::{BoxSpace, Env, EnvError, Reset, Result, Space, Step};
+use crate::{from_snapshot, to_snapshot, BoxSpace, Env, EnvError, Reset, Result, Snapshot, Space, Step};
 use serde::{Deserialize, Serialize};
 
 /// Running mean and variance, merged batch-wise (Chan et al.'s parallel algorithm), as Gymnasium's and
@@ -155,6 +155,14 @@ where
         self.stats.normalize(o.as_mut());
         Some(o)
     }
+    fn on_snapshot(&self) -> Result<Snapshot> {
+        to_snapshot(&(self.env.snapshot()?, &self.stats.rms, &self.update))
+    }
+    fn on_restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let inner: Snapshot;
+        (inner, self.stats.rms, self.update) = from_snapshot(snapshot)?;
+        self.env.restore(&inner)
+    }
 }
 
 /// Scales rewards so that their discounted sum has roughly unit variance (Gymnasium's
@@ -203,5 +211,13 @@ impl<E: Env> Wrapper for NormalizeReward<E> {
         }
         s.reward /= (self.return_rms.var[0] + self.epsilon).sqrt();
         Ok(s)
+    }
+    fn on_snapshot(&self) -> Result<Snapshot> {
+        to_snapshot(&(self.env.snapshot()?, &self.return_rms, &self.discounted, &self.update))
+    }
+    fn on_restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let inner: Snapshot;
+        (inner, self.return_rms, self.discounted, self.update) = from_snapshot(snapshot)?;
+        self.env.restore(&inner)
     }
 }

@@ -1,5 +1,5 @@
 use super::{ActOf, ObsOf, Wrapper};
-use crate::{Env, EnvError, Phase, Reset, Result, Step};
+use crate::{from_snapshot, to_snapshot, Env, EnvError, Phase, Reset, Result, Snapshot, Step};
 
 /// Truncates episodes after `max_episode_steps` steps (Gymnasium's `TimeLimit`): the step that reaches
 /// the limit has `truncated = true` (and keeps `terminated` as the environment said).
@@ -53,5 +53,13 @@ impl<E: Env> Wrapper for TimeLimit<E> {
     }
     fn wrapped_max_episode_steps(&self) -> Option<u32> {
         Some(self.max_episode_steps)
+    }
+    fn on_snapshot(&self) -> Result<Snapshot> {
+        to_snapshot(&(self.env.snapshot()?, &self.elapsed, &self.phase))
+    }
+    fn on_restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let inner: Snapshot;
+        (inner, self.elapsed, self.phase) = from_snapshot(snapshot)?;
+        self.env.restore(&inner)
     }
 }

@@ -1,0 +1,106 @@
+//! Checkpoint and resume: a run stopped part-way and resumed from its checkpoint ends bit for bit where
+//! the uninterrupted run with the same seed ends, for every algorithm.
+
+use std::path::{Path, PathBuf};
+use trustrl_learn::checkpoint::Checkpoint;
+use trustrl_learn::config::TrainConfig;
+use trustrl_learn::run::{run, Outcome, RunOptions};
+
+fn dir(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("trustrl-resume-{name}-{}", std::process::id()))
+}
+
+/// Every logged value but the wall-clock rate (the last column, where there is one).
+fn values(path: &Path, has_rate: bool) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines().map(|l| if has_rate { l.rsplit_once(',').map_or(l, |x| x.0) } else { l }.to_string()).collect()
+}
+
+/// The checkpoint's arrays and sections, without the driver's wall-clock counters.
+fn learned_state(dir: &Path) -> (Checkpoint, Vec<u8>) {
+    let ck = Checkpoint::read(dir).unwrap();
+    let policy = std::fs::read(dir.join("policy.safetensors")).unwrap_or_default();
+    (ck, policy)
+}
+
+fn check_resume_is_bitwise(name: &str, toml: &str, stop_at: u64, has_rate: bool) {
+    let cfg = TrainConfig::from_toml(toml, &[]).unwrap();
+    let (a, b) = (dir(&format!("{name}-a")), dir(&format!("{name}-b")));
+    let whole = match run(&cfg, &a, &RunOptions::default(), |_| {}).unwrap() {
+        Outcome::Finished(s) => s,
+        other => panic!("{other:?}"),
+    };
+    let stopped = run(&cfg, &b, &RunOptions { stop_at: Some(stop_at), ..Default::default() }, |_| {}).unwrap();
+    let Outcome::Stopped { timesteps } = stopped else { panic!("{name}: did not stop: {stopped:?}") };
+    assert!(timesteps >= stop_at && timesteps < cfg.total_timesteps, "{name}: stopped at {timesteps}");
+    assert!(!b.join("summary.json").exists(), "{name}: a stopped run has no summary yet");
+    let resumed = match run(&cfg, &b, &RunOptions { resume: true, ..Default::default() }, |_| {}).unwrap() {
+        Outcome::Finished(s) => s,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(whole.eval_mean_return.to_bits(), resumed.eval_mean_return.to_bits(), "{name}");
+    assert_eq!((whole.env_steps, whole.updates), (resumed.env_steps, resumed.updates), "{name}");
+    let (ck_a, pol_a) = learned_state(&a);
+    let (ck_b, pol_b) = learned_state(&b);
+    assert!(pol_a == pol_b, "{name}: exported policies differ");
+    // Weights, optimizer moments, replay buffers, RNGs and environment snapshots: all identical.
+    assert!(ck_a.without("driver") == ck_b.without("driver"), "{name}: final checkpoints differ");
+    assert_eq!(values(&a.join("metrics.csv"), has_rate), values(&b.join("metrics.csv"), has_rate), "{name}");
+    assert_eq!(values(&a.join("evaluations.csv"), false), values(&b.join("evaluations.csv"), false), "{name}");
+    assert!(values(&a.join("evaluations.csv"), false).len() > 2, "{name}: periodic evaluations were written");
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+const EVERY: &str = "eval_freq = 1000\ncheckpoint_freq = 1500\neval_episodes = 2\n";
+
+#[test]
+fn ppo_with_normalization_resumes_bitwise() {
+    let toml = format!(
+        "env = \"CartPole-v1\"\nalgo = \"ppo\"\ntotal_timesteps = 6144\n{EVERY}\
+         [ppo]\nn_envs = 4\nn_steps = 64\nbatch_size = 64\nn_epochs = 2\nnormalize_obs = true\nnormalize_reward = true\n"
+    );
+    check_resume_is_bitwise("ppo", &toml, 2500, true);
+}
+
+#[test]
+fn a2c_resumes_bitwise() {
+    let toml = format!("env = \"Acrobot-v1\"\nalgo = \"a2c\"\ntotal_timesteps = 4000\n{EVERY}[a2c]\nn_envs = 4\n");
+    check_resume_is_bitwise("a2c", &toml, 1700, true);
+}
+
+#[test]
+fn dqn_with_its_replay_buffer_resumes_bitwise() {
+    let toml = format!(
+        "env = \"CartPole-v1\"\nalgo = \"dqn\"\ntotal_timesteps = 4000\n{EVERY}\
+         [dqn]\nlearning_starts = 500\ntrain_freq = 64\ngradient_steps = 8\nbuffer_size = 3000\n\
+         target_update_interval = 200\ndouble_dqn = true\n"
+    );
+    check_resume_is_bitwise("dqn", &toml, 2100, true);
+}
+
+#[test]
+fn reinforce_resumes_bitwise() {
+    let toml = format!("env = \"CartPole-v1\"\nalgo = \"reinforce\"\ntotal_timesteps = 5000\n{EVERY}");
+    check_resume_is_bitwise("reinforce", &toml, 2000, true);
+}
+
+#[test]
+fn sarsa_resumes_bitwise() {
+    let toml = format!("env = \"CliffWalking-v1\"\nalgo = \"sarsa\"\ntotal_timesteps = 6000\n{EVERY}");
+    check_resume_is_bitwise("sarsa", &toml, 2500, false);
+}
+
+#[test]
+fn resuming_under_another_config_or_without_a_checkpoint_is_refused() {
+    let toml = format!("env = \"CartPole-v1\"\nalgo = \"reinforce\"\ntotal_timesteps = 3000\n{EVERY}");
+    let cfg = TrainConfig::from_toml(&toml, &[]).unwrap();
+    let d = dir("refused");
+    let resume = RunOptions { resume: true, ..Default::default() };
+    assert!(run(&cfg, &d, &resume, |_| {}).is_err(), "no checkpoint yet");
+    run(&cfg, &d, &RunOptions { stop_at: Some(1000), ..Default::default() }, |_| {}).unwrap();
+    let other = TrainConfig::from_toml(&toml, &["reinforce.gamma=0.9".into()]).unwrap();
+    let e = run(&other, &d, &resume, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("another config"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
