@@ -11,7 +11,8 @@
 //!   wrapper counters too) for checkpoints that resume bit for bit.
 //! - [`Space`]: [`Discrete`], [`BoxSpace`], [`MultiDiscrete`]; sampled with an explicitly passed
 //!   [`EnvRng`].
-//! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments.
+//! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments; [`robotics`]: a planar
+//!   two-link arm with analytic dynamics.
 //! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
 //!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
 //! - [`DynEnv`]: the object-safe view over flat `f32` buffers ([`Dyn`] adapts any `Env`); [`make`]
@@ -51,6 +52,7 @@ mod error;
 pub mod params;
 pub mod parity;
 mod registry;
+pub mod robotics;
 mod space;
 pub mod toy_text;
 pub mod vector;

@@ -73,6 +73,9 @@ static REGISTRY: &[EnvSpec] = &[
     spec!("CartPole-v1", Some(500), Some(475.0), "balance a pole on a cart (discrete push)", [], |_| {
         Ok(limited(CartPole::new(), Some(500)))
     }),
+    spec!("TwoLinkArm-v0", Some(100), None, "planar two-link arm reaching a random target", [], |_| {
+        Ok(limited(crate::robotics::TwoLinkArm::new(), Some(100)))
+    }),
     spec!("Pendulum-v1", Some(200), None, "swing up a pendulum with bounded torque", [], |_| {
         Ok(limited(Pendulum::new(), Some(200)))
     }),

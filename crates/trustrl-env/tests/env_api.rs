@@ -14,9 +14,10 @@ fn step_before_reset_is_an_error_for_every_env() {
     for spec in registry() {
         let mut env = make(spec.id).unwrap();
         let mut obs = obs_buf(env.as_ref());
+        let zeros = vec![0.0; env.action_space().flat_dim()];
         let action = match env.action_space().as_discrete() {
             Some(_) => ActionRef::Discrete(0),
-            None => ActionRef::Continuous(&[0.0]),
+            None => ActionRef::Continuous(&zeros),
         };
         assert_eq!(env.step_into(action, &mut obs), Err(EnvError::StepBeforeReset), "{}", spec.id);
     }
@@ -215,6 +216,7 @@ fn registry_ids_and_time_limits_match_gymnasium() {
         ("FrozenLake-v1", Some(100)),
         ("FrozenLake8x8-v1", Some(200)),
         ("Taxi-v4", Some(200)),
+        ("TwoLinkArm-v0", Some(100)),
     ];
     for (id, limit) in expected {
         assert_eq!(make(id).unwrap().max_episode_steps(), limit, "{id}");

@@ -4,7 +4,8 @@ use crate::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
-/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"reinforce"`, `"dqn"`, `"q_learning"`, `"sarsa"`, `"expected_sarsa"`).
+/// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"reinforce"`, `"dqn"`, `"q_learning"`,
+/// `"sarsa"`, `"expected_sarsa"`, `"sac"`, `"td3"`, `"ddpg"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
@@ -17,6 +18,9 @@ pub enum Algo {
     Sarsa,
     #[serde(rename = "expected_sarsa")]
     ExpectedSarsa,
+    Sac,
+    Td3,
+    Ddpg,
 }
 
 fn default_eval_episodes() -> usize {
@@ -64,6 +68,15 @@ pub struct TrainConfig {
     /// DQN hyperparameters (when `algo = "dqn"`).
     #[serde(default)]
     pub dqn: crate::dqn::DqnConfig,
+    /// SAC hyperparameters (when `algo = "sac"`).
+    #[serde(default)]
+    pub sac: crate::sac::SacConfig,
+    /// TD3 hyperparameters (when `algo = "td3"`).
+    #[serde(default)]
+    pub td3: crate::td3::Td3Config,
+    /// DDPG hyperparameters (when `algo = "ddpg"`).
+    #[serde(default)]
+    pub ddpg: crate::td3::DdpgConfig,
     /// Tabular hyperparameters (when `algo` is `q_learning`, `sarsa` or `expected_sarsa`).
     #[serde(default)]
     pub tabular: crate::tabular::TabularConfig,
@@ -107,6 +120,9 @@ impl TrainConfig {
             Algo::Reinforce => self.reinforce.validate(),
             Algo::Dqn => self.dqn.validate(),
             Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => self.tabular.validate(),
+            Algo::Sac => self.sac.validate(),
+            Algo::Td3 => self.td3.validate(),
+            Algo::Ddpg => self.ddpg.to_td3().validate(),
         }
     }
 

@@ -6,7 +6,8 @@
 //!
 //! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
 
-use crate::checkpoint::{load_adam, put_adam, Array, Checkpoint};
+use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+pub use crate::replay::ReplayBuffer;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -19,6 +20,8 @@ use trustrl_nn::{clip_grad_norm, polyak_update, Activation, Adam, Mlp, Workspace
 pub struct DqnConfig {
     /// Adam learning rate; default 1e-4.
     pub learning_rate: f64,
+    /// Learning-rate schedule (`linear`: to 0 over training, the zoo's `lin_X`); default constant.
+    pub learning_rate_schedule: crate::ppo::Schedule,
     /// Replay capacity in transitions (oldest overwritten); default 1,000,000.
     pub buffer_size: usize,
     /// Steps of uniformly random actions before learning starts; default 100.
@@ -53,6 +56,7 @@ impl Default for DqnConfig {
     fn default() -> Self {
         DqnConfig {
             learning_rate: 1e-4,
+            learning_rate_schedule: crate::ppo::Schedule::Constant,
             buffer_size: 1_000_000,
             learning_starts: 100,
             batch_size: 32,
@@ -99,53 +103,6 @@ impl DqnConfig {
             return bad("hidden", "widths must be positive");
         }
         Ok(())
-    }
-}
-
-/// Transitions in a ring buffer of fixed capacity; memory is allocated once.
-#[derive(Debug, Clone)]
-pub struct ReplayBuffer {
-    obs_dim: usize,
-    capacity: usize,
-    len: usize,
-    next: usize,
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
-    actions: Vec<u32>,
-    rewards: Vec<f32>,
-    /// Termination only: truncated transitions are stored as not done, so they bootstrap.
-    terminated: Vec<bool>,
-}
-
-impl ReplayBuffer {
-    pub fn new(capacity: usize, obs_dim: usize) -> Self {
-        ReplayBuffer {
-            obs_dim,
-            capacity,
-            len: 0,
-            next: 0,
-            obs: vec![0.0; capacity * obs_dim],
-            next_obs: vec![0.0; capacity * obs_dim],
-            actions: vec![0; capacity],
-            rewards: vec![0.0; capacity],
-            terminated: vec![false; capacity],
-        }
-    }
-    pub fn len(&self) -> usize {
-        self.len
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-    pub fn push(&mut self, obs: &[f32], action: usize, reward: f32, next_obs: &[f32], terminated: bool) {
-        let (i, d) = (self.next, self.obs_dim);
-        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
-        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
-        self.actions[i] = action as u32;
-        self.rewards[i] = reward;
-        self.terminated[i] = terminated;
-        self.next = (self.next + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
     }
 }
 
@@ -282,6 +239,7 @@ struct Scratch {
     ws_q2: Workspace<f32>,
     mb_obs: Vec<f32>,
     mb_next: Vec<f32>,
+    mb_act: Vec<f32>,
     idx: Vec<usize>,
     y: Vec<f32>,
     dq: Vec<f32>,
@@ -298,8 +256,6 @@ struct DqnRunState {
     finished_returns: Vec<f64>,
     t: u64,
     total_timesteps: u64,
-    buffer_len: usize,
-    buffer_next: usize,
 }
 
 impl<'a> DqnRun<'a> {
@@ -320,13 +276,14 @@ impl<'a> DqnRun<'a> {
             ws_q2: agent.q.workspace(b),
             mb_obs: vec![0.0; b * d],
             mb_next: vec![0.0; b * d],
+            mb_act: vec![0.0; b],
             idx: vec![0; b],
             y: vec![0.0; b],
             dq: vec![0.0; b * agent.n_actions],
             grads: vec![0.0; agent.q.num_params()],
         };
         Ok(DqnRun {
-            buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d),
+            buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d, 1),
             agent,
             env,
             rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D),
@@ -350,12 +307,7 @@ impl<'a> DqnRun<'a> {
     /// Writes the run (agent, replay buffer, environment, RNG, counters) into `ck`.
     pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         self.agent.save(ck)?;
-        let b = &self.buf;
-        ck.put_f32("replay.obs", &b.obs);
-        ck.put_f32("replay.next_obs", &b.next_obs);
-        ck.put("replay.actions", Array::U32(b.actions.clone()));
-        ck.put_f32("replay.rewards", &b.rewards);
-        ck.put("replay.terminated", Array::U8(b.terminated.iter().map(|&x| x as u8).collect()));
+        self.buf.save(ck, "replay");
         ck.put_json(
             "dqn_run",
             &DqnRunState {
@@ -366,8 +318,6 @@ impl<'a> DqnRun<'a> {
                 finished_returns: self.finished_returns.clone(),
                 t: self.t,
                 total_timesteps: self.total_timesteps,
-                buffer_len: b.len,
-                buffer_next: b.next,
             },
         )
     }
@@ -379,17 +329,7 @@ impl<'a> DqnRun<'a> {
             return Err(LearnError::Config("checkpoint of a different DQN run (steps or spaces differ)".into()));
         }
         self.agent.load(ck)?;
-        let b = &mut self.buf;
-        ck.load_f32("replay.obs", &mut b.obs)?;
-        ck.load_f32("replay.next_obs", &mut b.next_obs)?;
-        ck.load_f32("replay.rewards", &mut b.rewards)?;
-        let (acts, term) = (ck.u32("replay.actions")?, ck.u8("replay.terminated")?);
-        if acts.len() != b.capacity || term.len() != b.capacity || st.buffer_len > b.capacity {
-            return Err(LearnError::Config("checkpoint replay buffer has another capacity".into()));
-        }
-        b.actions.copy_from_slice(acts);
-        b.terminated.iter_mut().zip(term).for_each(|(d, &s)| *d = s != 0);
-        (b.len, b.next) = (st.buffer_len, st.buffer_next);
+        self.buf.load(ck, "replay")?;
         self.env.restore(&st.env)?;
         (self.rng, self.obs, self.ep_ret, self.finished_returns, self.t) =
             (st.rng, st.obs, st.ep_ret, st.finished_returns, st.t);
@@ -401,7 +341,7 @@ impl<'a> DqnRun<'a> {
     pub fn iterate(&mut self) -> Result<Option<DqnStats>, LearnError> {
         let agent = &mut *self.agent;
         let c = agent.cfg.clone();
-        let (d, na, b) = (agent.obs_dim, agent.n_actions, c.batch_size);
+        let (na, b) = (agent.n_actions, c.batch_size);
         let total = self.total_timesteps;
         let mut eps;
         loop {
@@ -415,7 +355,7 @@ impl<'a> DqnRun<'a> {
             };
             let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.next)?;
             self.ep_ret += tr.reward;
-            self.buf.push(&self.obs, a, tr.reward as f32, &self.next, tr.terminated);
+            self.buf.push(&self.obs, &[a as f32], tr.reward as f32, &self.next, tr.terminated);
             if tr.terminated || tr.truncated {
                 self.finished_returns.push(self.ep_ret);
                 self.ep_ret = 0.0;
@@ -435,28 +375,27 @@ impl<'a> DqnRun<'a> {
             return Ok(None);
         }
         // ---- training phase ----
+        let progress_remaining = 1.0 - t as f64 / total as f64;
+        agent.adam.lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
         let (buf, s) = (&self.buf, &mut self.s);
         let t_update = std::time::Instant::now();
         let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
         for _ in 0..c.gradient_steps {
-            for (j, k) in s.idx.iter_mut().enumerate() {
-                *k = self.rng.random_range(0..buf.len());
-                s.mb_obs[j * d..(j + 1) * d].copy_from_slice(&buf.obs[*k * d..(*k + 1) * d]);
-                s.mb_next[j * d..(j + 1) * d].copy_from_slice(&buf.next_obs[*k * d..(*k + 1) * d]);
-            }
+            buf.sample(&mut self.rng, &mut s.idx);
+            buf.gather(&s.idx, &mut s.mb_obs, &mut s.mb_act, &mut s.mb_next);
             // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
             let q_next = agent.target.forward(&mut s.ws_t, &s.mb_next)?;
             let online_next = if c.double_dqn { Some(agent.q.forward(&mut s.ws_q2, &s.mb_next)?) } else { None };
             for (j, &k) in s.idx.iter().enumerate() {
                 let online = online_next.map(|on| &on[j * na..(j + 1) * na]);
-                s.y[j] =
-                    td_target(buf.rewards[k], buf.terminated[k], &q_next[j * na..(j + 1) * na], online, c.gamma as f32);
+                let (r, term) = buf.reward_terminated(k);
+                s.y[j] = td_target(r, term, &q_next[j * na..(j + 1) * na], online, c.gamma as f32);
             }
             // Huber loss on Q(s, a), mean over the batch.
             let q_all = agent.q.forward(&mut s.ws_q, &s.mb_obs)?;
             s.dq.fill(0.0);
-            for (j, &k) in s.idx.iter().enumerate() {
-                let a = buf.actions[k] as usize;
+            for j in 0..b {
+                let a = s.mb_act[j] as usize;
                 let qv = q_all[j * na + a];
                 let diff = qv - s.y[j];
                 q_sum += qv as f64;
@@ -490,20 +429,6 @@ impl<'a> DqnRun<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn replay_keeps_the_newest_and_truncation_is_not_done() {
-        let mut b = ReplayBuffer::new(3, 1);
-        for i in 0..5 {
-            b.push(&[i as f32], i, i as f32, &[i as f32 + 1.0], i == 4);
-        }
-        assert_eq!(b.len(), 3);
-        let mut kept: Vec<f32> = b.obs.clone();
-        kept.sort_by(f32::total_cmp);
-        assert_eq!(kept, vec![2.0, 3.0, 4.0]);
-        // Only the transition flagged terminated is stored as done.
-        assert_eq!(b.terminated.iter().filter(|&&t| t).count(), 1);
-    }
 
     #[test]
     fn targets_bootstrap_on_truncation_not_on_termination() {

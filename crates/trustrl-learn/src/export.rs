@@ -82,6 +82,24 @@ pub fn write_policy(
     Ok(())
 }
 
+/// `net` with its last layer cut to its first `n` outputs (a SAC actor's mean head, without the
+/// log-std outputs).
+pub fn first_outputs(net: &Mlp<f32>, n: usize) -> Mlp<f32> {
+    let layers = net.layers();
+    let mut sizes: Vec<usize> = std::iter::once(net.input_dim()).chain(layers.iter().map(|l| l.outputs)).collect();
+    let last = sizes.len() - 1;
+    sizes[last] = n.min(sizes[last]);
+    let acts: Vec<Activation> = layers.iter().map(|l| l.activation).collect();
+    let Ok(mut cut) = Mlp::new(&sizes, &acts) else { return net.clone() };
+    for (src, dst) in layers.iter().zip(cut.layers().to_vec()) {
+        // Weight rows are outputs: the first `dst.outputs` rows and biases carry over.
+        let w = dst.inputs * dst.outputs;
+        cut.params[dst.weight..dst.weight + w].copy_from_slice(&net.params[src.weight..src.weight + w]);
+        cut.params[dst.bias..dst.bias + dst.outputs].copy_from_slice(&net.params[src.bias..src.bias + dst.outputs]);
+    }
+    cut
+}
+
 /// The observation normalization of a read-back `policy.json`, if any.
 pub fn normalization(doc: &Value) -> Option<ObsNormStats> {
     let n = &doc["observation"]["normalize"];

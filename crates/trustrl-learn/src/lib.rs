@@ -21,10 +21,15 @@ pub mod distributions;
 pub mod dqn;
 pub mod export;
 pub mod gae;
+pub mod offpolicy;
+pub mod policy;
 pub mod ppo;
 pub mod reinforce;
+pub mod replay;
 pub mod run;
+pub mod sac;
 pub mod tabular;
+pub mod td3;
 
 /// Errors of the learning layer.
 #[derive(Debug, thiserror::Error)]

@@ -1,5 +1,6 @@
 //! Proximal Policy Optimization (Schulman et al. 2017, "Proximal Policy Optimization Algorithms"),
-//! for discrete actions, following Stable-Baselines3's PPO and CleanRL's `ppo.py`: vectorized
+//! for discrete actions (categorical head) and continuous ones (diagonal Gaussian with a
+//! state-independent log-std, actions clipped to the space when stepping, as SB3), following Stable-Baselines3's PPO and CleanRL's `ppo.py`: vectorized
 //! rollouts, GAE, clipped surrogate objective, optional value clipping, per-minibatch advantage
 //! normalization, entropy bonus, minibatch epochs, optional target-KL early stop, linear annealing of
 //! learning rate and clip range, separate actor and critic MLPs with orthogonal initialization.
@@ -7,15 +8,15 @@
 //! Truncated episodes are bootstrapped (`r += γ·V(final_obs)`), terminated ones are not.
 
 use crate::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
-use crate::distributions::Categorical;
+use crate::distributions::{Categorical, DiagGaussian};
 use crate::gae::gae;
 use crate::LearnError;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use trustrl_env::make;
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
 use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
-use trustrl_env::{make, ActionRef, DynEnv};
 use trustrl_nn::{Activation, Adam, Mlp, Optimizer, RmsProp, Workspace};
 
 /// How a hyperparameter changes over training.
@@ -100,6 +101,8 @@ pub struct PpoConfig {
     pub normalize_reward: bool,
     /// Clip of normalized observations and rewards; default 10.
     pub normalize_clip: f64,
+    /// Initial log-std of the Gaussian head (continuous actions); default 0.
+    pub log_std_init: f64,
 }
 
 impl Default for PpoConfig {
@@ -128,6 +131,7 @@ impl Default for PpoConfig {
             normalize_obs: false,
             normalize_reward: false,
             normalize_clip: 10.0,
+            log_std_init: 0.0,
         }
     }
 }
@@ -246,6 +250,7 @@ impl A2cConfig {
             normalize_obs: false,
             normalize_reward: false,
             normalize_clip: 10.0,
+            log_std_init: 0.0,
         }
     }
 }
@@ -273,7 +278,7 @@ pub struct PpoStats {
     pub episodes: usize,
 }
 
-/// A PPO agent: actor (logits) and critic (value) MLPs with their optimizers.
+/// A PPO agent: actor (logits, or the Gaussian mean) and critic (value) MLPs with their optimizers.
 pub struct Ppo {
     pub cfg: PpoConfig,
     pub actor: Mlp<f32>,
@@ -281,10 +286,22 @@ pub struct Ppo {
     opt_actor: Optimizer<f32>,
     opt_critic: Optimizer<f32>,
     obs_dim: usize,
+    /// Number of discrete actions, or the action dimension of a Gaussian head.
     n_actions: usize,
+    /// The Gaussian head for continuous actions (`None`: categorical).
+    pub gaussian: Option<GaussianHead>,
     rng: rand_pcg::Pcg64Mcg,
     /// Observation statistics when `normalize_obs` (they belong to the policy: export them).
     pub obs_norm: Option<ObsNormStats>,
+}
+
+/// The state-independent log-std of a continuous PPO policy, its optimizer, and the action bounds
+/// the sampled actions are clipped to before stepping.
+pub struct GaussianHead {
+    pub log_std: Vec<f32>,
+    opt: Optimizer<f32>,
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
 }
 
 fn mlp(sizes: &[usize], last_gain: f64, rng: &mut rand_pcg::Pcg64Mcg) -> Mlp<f32> {
@@ -298,7 +315,30 @@ fn mlp(sizes: &[usize], last_gain: f64, rng: &mut rand_pcg::Pcg64Mcg) -> Mlp<f32
 }
 
 impl Ppo {
+    /// A discrete-action agent with `n_actions` actions.
     pub fn new(cfg: PpoConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
+        Self::build(cfg, obs_dim, n_actions, None, seed)
+    }
+
+    /// A continuous-action agent for a `Box` action space with bounds `low`, `high`.
+    pub fn new_continuous(
+        cfg: PpoConfig,
+        obs_dim: usize,
+        low: Vec<f32>,
+        high: Vec<f32>,
+        seed: u64,
+    ) -> Result<Self, LearnError> {
+        let n = low.len();
+        Self::build(cfg, obs_dim, n, Some((low, high)), seed)
+    }
+
+    fn build(
+        cfg: PpoConfig,
+        obs_dim: usize,
+        n_actions: usize,
+        bounds: Option<(Vec<f32>, Vec<f32>)>,
+        seed: u64,
+    ) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
         let sizes = |out: usize| [vec![obs_dim], cfg.hidden.clone(), vec![out]].concat();
@@ -318,12 +358,18 @@ impl Ppo {
             }
         };
         let (opt_actor, opt_critic) = (opt(actor.num_params()), opt(critic.num_params()));
+        let gaussian = bounds.map(|(low, high)| GaussianHead {
+            log_std: vec![cfg.log_std_init as f32; n_actions],
+            opt: opt(n_actions),
+            low,
+            high,
+        });
         let obs_norm = cfg.normalize_obs.then(|| ObsNormStats {
             rms: RunningMeanStd::new(obs_dim, 1e-4),
             epsilon: 1e-8,
             clip: Some(cfg.normalize_clip),
         });
-        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, rng, obs_norm })
+        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, gaussian, rng, obs_norm })
     }
 
     /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
@@ -347,6 +393,10 @@ impl Ppo {
         ck.put_f32("critic", &self.critic.params);
         put_optimizer(ck, "opt_actor", &self.opt_actor);
         put_optimizer(ck, "opt_critic", &self.opt_critic);
+        if let Some(g) = &self.gaussian {
+            ck.put_f32("log_std", &g.log_std);
+            put_optimizer(ck, "opt_log_std", &g.opt);
+        }
         ck.put_json("ppo", &(&self.rng, &self.obs_norm))
     }
 
@@ -356,6 +406,10 @@ impl Ppo {
         ck.load_f32("critic", &mut self.critic.params)?;
         load_optimizer(ck, "opt_actor", &mut self.opt_actor)?;
         load_optimizer(ck, "opt_critic", &mut self.opt_critic)?;
+        if let Some(g) = &mut self.gaussian {
+            ck.load_f32("log_std", &mut g.log_std)?;
+            load_optimizer(ck, "opt_log_std", &mut g.opt)?;
+        }
         (self.rng, self.obs_norm) = ck.json("ppo")?;
         Ok(())
     }
@@ -363,7 +417,7 @@ impl Ppo {
     fn update(
         &mut self,
         obs: &[f32],
-        actions: &[usize],
+        actions: &[f32],
         logp_old: &[f32],
         values_old: &[f32],
         adv: &[f32],
@@ -373,7 +427,11 @@ impl Ppo {
         ws_c: &mut Workspace<f32>,
     ) -> Result<PpoStats, LearnError> {
         let c = self.cfg.clone();
-        let (m, d, na, b) = (actions.len(), self.obs_dim, self.n_actions, c.batch_size);
+        let (d, na, b) = (self.obs_dim, self.n_actions, c.batch_size);
+        // Actions are stored as floats: an index (width 1) or a vector (width na).
+        let aw = if self.gaussian.is_some() { na } else { 1 };
+        let m = actions.len() / aw;
+        let mut g_log_std = vec![0.0f32; if self.gaussian.is_some() { na } else { 0 }];
         let mut idx: Vec<usize> = (0..m).collect();
         let (mut mb_obs, mut mb_adv) = (vec![0.0f32; b * d], vec![0.0f32; b]);
         let mut dlogits = vec![0.0f32; b * na];
@@ -400,10 +458,18 @@ impl Ppo {
                 // Policy: clipped surrogate and entropy.
                 let logits = self.actor.forward(ws_a, &mb_obs[..bs * d])?;
                 dlogits[..bs * na].fill(0.0);
+                g_log_std.fill(0.0);
                 let (mut pg, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
                 for (j, &k) in chunk.iter().enumerate() {
-                    Categorical::log_probs(&logits[j * na..(j + 1) * na], &mut lp);
-                    let log_ratio = lp[actions[k]] - logp_old[k];
+                    let out = &logits[j * na..(j + 1) * na];
+                    let logp = match &self.gaussian {
+                        None => {
+                            Categorical::log_probs(out, &mut lp);
+                            lp[actions[k] as usize]
+                        }
+                        Some(g) => DiagGaussian::log_prob(out, &g.log_std, &actions[k * aw..(k + 1) * aw]),
+                    };
+                    let log_ratio = logp - logp_old[k];
                     let ratio = log_ratio.exp();
                     let a = mb_adv[j];
                     let (l1, l2) = (-a * ratio, -a * ratio.clamp(1.0 - clip, 1.0 + clip));
@@ -411,18 +477,22 @@ impl Ppo {
                     // The unclipped term is active unless clipping binds.
                     let active = l1 >= l2 || (1.0 - clip..=1.0 + clip).contains(&ratio);
                     let coef_logp = if active { -a * ratio / bs as f32 } else { 0.0 };
-                    let h = Categorical::entropy(&lp);
-                    ent += h as f64;
                     kl += ((ratio - 1.0) - log_ratio) as f64;
                     clipped += f64::from(u8::from((ratio - 1.0).abs() > clip));
                     // loss = pg − ent_coef·H  ⇒ ∂loss/∂z = coef_logp·∂logp/∂z − ent_coef/bs·∂H/∂z
-                    Categorical::backward(
-                        &lp,
-                        actions[k],
-                        coef_logp,
-                        -(c.ent_coef as f32) / bs as f32,
-                        &mut dlogits[j * na..(j + 1) * na],
-                    );
+                    let coef_ent = -(c.ent_coef as f32) / bs as f32;
+                    let dz = &mut dlogits[j * na..(j + 1) * na];
+                    match &self.gaussian {
+                        None => {
+                            ent += Categorical::entropy(&lp) as f64;
+                            Categorical::backward(&lp, actions[k] as usize, coef_logp, coef_ent, dz);
+                        }
+                        Some(g) => {
+                            ent += DiagGaussian::entropy(&g.log_std) as f64;
+                            let a = &actions[k * aw..(k + 1) * aw];
+                            DiagGaussian::backward(out, &g.log_std, a, coef_logp, coef_ent, dz, &mut g_log_std);
+                        }
+                    }
                 }
                 self.actor.backward(ws_a, &dlogits[..bs * na], Some(&mut g_actor), None)?;
                 // Value: MSE to the returns, optionally clipped around the old values.
@@ -442,13 +512,19 @@ impl Ppo {
                 }
                 self.critic.backward(ws_c, &dv[..bs], Some(&mut g_critic), None)?;
                 // One global norm over both networks, as SB3 clips all policy parameters together.
-                let norm = (trustrl_nn::grad_norm(&g_actor).powi(2) + trustrl_nn::grad_norm(&g_critic).powi(2)).sqrt();
+                let norm = (trustrl_nn::grad_norm(&g_actor).powi(2)
+                    + trustrl_nn::grad_norm(&g_critic).powi(2)
+                    + trustrl_nn::grad_norm(&g_log_std).powi(2))
+                .sqrt();
                 if norm > c.max_grad_norm {
                     let f = (c.max_grad_norm / (norm + 1e-6)) as f32;
-                    g_actor.iter_mut().chain(g_critic.iter_mut()).for_each(|g| *g *= f);
+                    g_actor.iter_mut().chain(g_critic.iter_mut()).chain(g_log_std.iter_mut()).for_each(|g| *g *= f);
                 }
                 self.opt_actor.step(&mut self.actor.params, &g_actor);
                 self.opt_critic.step(&mut self.critic.params, &g_critic);
+                if let Some(g) = &mut self.gaussian {
+                    g.opt.step(&mut g.log_std, &g_log_std);
+                }
                 s.gradient_steps += 1;
                 s.update_flops += self.actor.train_flops(bs) + self.critic.train_flops(bs);
                 let bsf = bs as f64;
@@ -511,7 +587,11 @@ pub struct PpoRun<'a> {
 /// The rollout storage of one iteration (rewritten every iteration, so not checkpointed).
 struct RolloutBuffers {
     obs: Vec<f32>,
-    actions: Vec<usize>,
+    /// Sampled actions: indices (discrete) or unclipped Gaussian samples, `act_width` per row.
+    actions: Vec<f32>,
+    /// The discrete indices / clipped continuous actions of one step, as the environments take them.
+    step_disc: Vec<usize>,
+    step_cont: Vec<f32>,
     logp_old: Vec<f32>,
     values: Vec<f32>,
     rewards: Vec<f32>,
@@ -544,7 +624,11 @@ impl<'a> PpoRun<'a> {
         let c = agent.cfg.clone();
         let (n, d) = (c.n_envs, agent.obs_dim);
         let mut venv = VecEnv::from_fn(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 }, |_| make(env_id))?;
-        if venv.action_space().as_discrete().map(|s| s.n) != Some(agent.n_actions) || venv.obs_dim() != d {
+        let spaces_match = match &agent.gaussian {
+            None => venv.action_space().as_discrete().map(|s| s.n) == Some(agent.n_actions),
+            Some(_) => venv.action_space().as_box().map(|b| b.dim()) == Some(agent.n_actions),
+        };
+        if !spaces_match || venv.obs_dim() != d {
             return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
         }
         venv.reset(Some(seed))?;
@@ -558,7 +642,9 @@ impl<'a> PpoRun<'a> {
         let m = n * c.n_steps;
         let buf = RolloutBuffers {
             obs: vec![0.0; m * d],
-            actions: vec![0; m],
+            actions: vec![0.0; m * if agent.gaussian.is_some() { agent.n_actions } else { 1 }],
+            step_disc: vec![0; n],
+            step_cont: vec![0.0; n * agent.n_actions],
             logp_old: vec![0.0; m],
             values: vec![0.0; m],
             rewards: vec![0.0; m],
@@ -650,14 +736,32 @@ impl<'a> PpoRun<'a> {
             rows.copy_from_slice(&self.cur);
             let logits = agent.actor.forward(&mut b.ws_a, rows)?;
             for i in 0..n {
-                Categorical::log_probs(&logits[i * na..(i + 1) * na], &mut b.lp);
-                let a = Categorical::sample(&b.lp, &mut agent.rng);
-                b.actions[t * n + i] = a;
-                b.logp_old[t * n + i] = b.lp[a];
+                let out = &logits[i * na..(i + 1) * na];
+                let k = t * n + i;
+                match &agent.gaussian {
+                    None => {
+                        Categorical::log_probs(out, &mut b.lp);
+                        let a = Categorical::sample(&b.lp, &mut agent.rng);
+                        b.actions[k] = a as f32;
+                        b.step_disc[i] = a;
+                        b.logp_old[k] = b.lp[a];
+                    }
+                    Some(g) => {
+                        let a = &mut b.actions[k * na..(k + 1) * na];
+                        DiagGaussian::sample(out, &g.log_std, &mut agent.rng, a);
+                        b.logp_old[k] = DiagGaussian::log_prob(out, &g.log_std, a);
+                        for (j, (sc, &x)) in b.step_cont[i * na..(i + 1) * na].iter_mut().zip(a.iter()).enumerate() {
+                            *sc = x.clamp(g.low[j], g.high[j]);
+                        }
+                    }
+                }
             }
             let v = agent.critic.forward(&mut b.ws_c, rows)?;
             b.values[t * n..(t + 1) * n].copy_from_slice(v);
-            venv.step(VecActions::Discrete(&b.actions[t * n..(t + 1) * n]))?;
+            match agent.gaussian {
+                None => venv.step(VecActions::Discrete(&b.step_disc))?,
+                Some(_) => venv.step(VecActions::Continuous(&b.step_cont))?,
+            }
             self.cur.copy_from_slice(venv.obs());
             if let Some(st) = &mut agent.obs_norm {
                 st.rms.update_batch(&self.cur);
@@ -743,39 +847,14 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
     }
 }
 
-/// Longest evaluation episode where the environment sets no time limit (CliffWalking-v1): a greedy
-/// policy may walk in circles forever.
-pub const EVAL_MAX_STEPS: u32 = 10_000;
+pub use crate::policy::EVAL_MAX_STEPS;
 
-/// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes, each
-/// cut at the environment's time limit or [`EVAL_MAX_STEPS`].
+/// Deterministic evaluation of a discrete policy given as a closure; see [`crate::policy::evaluate`].
 pub fn evaluate(
     policy: &mut dyn FnMut(&[f32]) -> usize,
     env_id: &str,
     episodes: usize,
     seed: u64,
 ) -> Result<(f64, f64, f64), LearnError> {
-    let mut env = make(env_id)?;
-    let mut obs = vec![0.0f32; env.observation_space().flat_dim()];
-    let (mut rets, mut costs) = (Vec::new(), Vec::new());
-    for e in 0..episodes {
-        env.reset_into(Some(seed.wrapping_add(e as u64)), &mut obs)?;
-        let (mut r, mut cst) = (0.0, 0.0);
-        let limit = env.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
-        for _ in 0..limit {
-            let a = policy(&obs);
-            let t = env.step_into(ActionRef::Discrete(a), &mut obs)?;
-            r += t.reward;
-            cst += t.cost;
-            if t.terminated || t.truncated {
-                break;
-            }
-        }
-        rets.push(r);
-        costs.push(cst);
-    }
-    let k = episodes.max(1) as f64;
-    let mean = rets.iter().sum::<f64>() / k;
-    let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
-    Ok((mean, std, costs.iter().sum::<f64>() / k))
+    crate::policy::evaluate(&mut crate::policy::FnActor(policy), env_id, episodes, seed)
 }

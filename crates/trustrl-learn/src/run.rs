@@ -12,9 +12,12 @@ use crate::checkpoint::Checkpoint;
 use crate::config::{Algo, TrainConfig};
 use crate::dqn::{Dqn, DqnRun};
 use crate::export::{self, ActionHead};
-use crate::ppo::{evaluate, Ppo, PpoRun};
+use crate::policy::{evaluate, FnActor, Policy};
+use crate::ppo::{Ppo, PpoRun};
 use crate::reinforce::{Reinforce, ReinforceRun};
+use crate::sac::{Sac, SacRun};
 use crate::tabular::{QTable, TabularRun, TdTarget};
+use crate::td3::{Td3, Td3Run};
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use std::io::{Seek, Write};
@@ -55,6 +58,14 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// Observation width and action dimension of a continuous-action environment.
+fn continuous_dims(env: &str) -> Result<(usize, usize), LearnError> {
+    let probe = make(env)?;
+    let n = probe.action_space().as_box().map(|b| b.dim());
+    let n = n.ok_or_else(|| LearnError::Config(format!("{env}: this algorithm needs a continuous action space")))?;
+    Ok((probe.observation_space().flat_dim(), n))
+}
+
 /// Observation width and number of actions of a discrete-action environment.
 fn discrete_dims(env: &str) -> Result<(usize, usize), LearnError> {
     let probe = make(env)?;
@@ -63,32 +74,30 @@ fn discrete_dims(env: &str) -> Result<(usize, usize), LearnError> {
     Ok((probe.observation_space().flat_dim(), n))
 }
 
-/// What a policy looks like to evaluation and export.
+/// What a run's policy looks like to evaluation and export.
+#[allow(clippy::large_enum_variant)] // one per evaluation
 enum Greedy<'a> {
-    Net(&'a Mlp<f32>, Option<&'a ObsNormStats>),
+    /// A network policy (exported as `policy.json` + `policy.safetensors`).
+    Policy(Policy),
     Table(&'a QTable),
 }
 
 impl Greedy<'_> {
     /// Deterministic evaluation over `episodes` episodes.
-    fn evaluate(&self, env: &str, episodes: usize, seed: u64) -> Result<(f64, f64, f64), LearnError> {
-        match *self {
-            Greedy::Net(net, normalize) => {
-                let mut ws = net.workspace(1);
-                let mut o = Vec::new();
-                let mut policy = |obs: &[f32]| {
-                    o.clear();
-                    o.extend_from_slice(obs);
-                    if let Some(n) = normalize {
-                        n.normalize(&mut o);
-                    }
-                    net.forward(&mut ws, &o).map(crate::distributions::Categorical::mode).unwrap_or(0)
-                };
-                evaluate(&mut policy, env, episodes, seed)
+    fn evaluate(&mut self, env: &str, episodes: usize, seed: u64) -> Result<(f64, f64, f64), LearnError> {
+        match self {
+            Greedy::Policy(p) => evaluate(p, env, episodes, seed),
+            Greedy::Table(table) => {
+                let mut actor = FnActor(|obs: &[f32]| table.greedy(obs[0] as usize));
+                evaluate(&mut actor, env, episodes, seed)
             }
-            Greedy::Table(table) => evaluate(&mut |obs: &[f32]| table.greedy(obs[0] as usize), env, episodes, seed),
         }
     }
+}
+
+/// An argmax policy over `net`'s outputs.
+fn argmax(net: &Mlp<f32>, normalize: Option<&ObsNormStats>) -> Greedy<'static> {
+    Greedy::Policy(Policy::new(net.clone(), normalize.cloned(), ActionHead::Argmax))
 }
 
 /// One logged unit of training.
@@ -160,7 +169,15 @@ impl Job for PpoRun<'_> {
         PpoRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
-        Greedy::Net(&self.agent.actor, self.agent.obs_norm.as_ref())
+        match &self.agent.gaussian {
+            None => argmax(&self.agent.actor, self.agent.obs_norm.as_ref()),
+            // The deterministic action is the mean, clipped to the space (SB3's `predict`).
+            Some(g) => Greedy::Policy(Policy::new(
+                self.agent.actor.clone(),
+                self.agent.obs_norm.clone(),
+                ActionHead::Clip { low: g.low.clone(), high: g.high.clone() },
+            )),
+        }
     }
 }
 
@@ -193,7 +210,7 @@ impl Job for DqnRun<'_> {
         DqnRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
-        Greedy::Net(&self.agent.q, None)
+        argmax(&self.agent.q, None)
     }
 }
 
@@ -225,7 +242,7 @@ impl Job for ReinforceRun<'_> {
         ReinforceRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
-        Greedy::Net(&self.agent.policy, None)
+        argmax(&self.agent.policy, None)
     }
 }
 
@@ -257,6 +274,94 @@ impl Job for TabularRun {
     }
     fn greedy(&self) -> Greedy<'_> {
         Greedy::Table(&self.table)
+    }
+}
+
+impl Job for SacRun<'_> {
+    fn finished(&self) -> bool {
+        SacRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        SacRun::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "timesteps,episode_return,episode_cost,episodes,actor_loss,critic_loss,ent_coef,ent_coef_loss,steps_per_s"
+    }
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        Ok(self.iterate()?.map(|s| {
+            let sps = s.timesteps as f64 / elapsed_s.max(1e-9);
+            Row {
+                csv: csv(&[
+                    &s.timesteps,
+                    &s.episode_return,
+                    &s.episode_cost,
+                    &s.episodes,
+                    &s.actor_loss,
+                    &s.critic_loss,
+                    &s.ent_coef,
+                    &s.ent_coef_loss,
+                    &sps,
+                ]),
+                episode_return: s.episode_return,
+                gradient_steps: s.gradient_steps,
+                update_seconds: s.update_seconds,
+                update_flops: s.update_flops,
+            }
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        SacRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        SacRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        let scale = &self.collector.scale;
+        let head = ActionHead::Tanh { low: scale.low.clone(), high: scale.high.clone() };
+        Greedy::Policy(Policy::new(export::first_outputs(&self.agent.actor, scale.dim()), None, head))
+    }
+}
+
+impl Job for Td3Run<'_> {
+    fn finished(&self) -> bool {
+        Td3Run::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        Td3Run::timesteps(self)
+    }
+    fn header(&self) -> &'static str {
+        "timesteps,episode_return,episode_cost,episodes,actor_loss,critic_loss,steps_per_s"
+    }
+    fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
+        Ok(self.iterate()?.map(|s| {
+            let sps = s.timesteps as f64 / elapsed_s.max(1e-9);
+            Row {
+                csv: csv(&[
+                    &s.timesteps,
+                    &s.episode_return,
+                    &s.episode_cost,
+                    &s.episodes,
+                    &s.actor_loss,
+                    &s.critic_loss,
+                    &sps,
+                ]),
+                episode_return: s.episode_return,
+                gradient_steps: s.gradient_steps,
+                update_seconds: s.update_seconds,
+                update_flops: s.update_flops,
+            }
+        }))
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        Td3Run::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        Td3Run::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        let scale = &self.collector.scale;
+        let head = ActionHead::Tanh { low: scale.low.clone(), high: scale.high.clone() };
+        Greedy::Policy(Policy::new(self.agent.actor.clone(), None, head))
     }
 }
 
@@ -323,8 +428,20 @@ pub fn run(
     match cfg.algo {
         Algo::Ppo | Algo::A2c => {
             let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
-            let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
-            let mut agent = Ppo::new(on_policy, obs_dim, n_actions, seed)?;
+            let probe = make(&cfg.env)?;
+            let mut agent = match probe.action_space().as_box() {
+                Some(b) => Ppo::new_continuous(
+                    on_policy,
+                    probe.observation_space().flat_dim(),
+                    b.low.clone(),
+                    b.high.clone(),
+                    seed,
+                )?,
+                None => {
+                    let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
+                    Ppo::new(on_policy, obs_dim, n_actions, seed)?
+                }
+            };
             drive(cfg, out, opts, &mut PpoRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::Reinforce => {
@@ -337,6 +454,17 @@ pub fn run(
             let (obs_dim, n_actions) = discrete_dims(&cfg.env)?;
             let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, seed)?;
             drive(cfg, out, opts, &mut DqnRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
+        }
+        Algo::Sac => {
+            let (obs_dim, act_dim) = continuous_dims(&cfg.env)?;
+            let mut agent = Sac::new(cfg.sac.clone(), obs_dim, act_dim, seed)?;
+            drive(cfg, out, opts, &mut SacRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
+        }
+        Algo::Td3 | Algo::Ddpg => {
+            let (obs_dim, act_dim) = continuous_dims(&cfg.env)?;
+            let td3 = if cfg.algo == Algo::Ddpg { cfg.ddpg.to_td3() } else { cfg.td3.clone() };
+            let mut agent = Td3::new(td3, obs_dim, act_dim, seed)?;
+            drive(cfg, out, opts, &mut Td3Run::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::QLearning | Algo::Sarsa | Algo::ExpectedSarsa => {
             let target = match cfg.algo {
@@ -466,9 +594,9 @@ fn drive(
     }
     let train_s = elapsed(&st);
     save(job, &mut st, &mut metrics, &mut evals)?;
-    let greedy = job.greedy();
-    if let Greedy::Net(net, normalize) = greedy {
-        export::write_policy(out, &cfg.env, net, &ActionHead::Argmax, normalize)?;
+    let mut greedy = job.greedy();
+    if let Greedy::Policy(p) = &greedy {
+        export::write_policy(out, &cfg.env, &p.net, &p.head, p.normalize.as_ref())?;
     }
     let (mean, std, cost) = greedy.evaluate(&cfg.env, cfg.eval_episodes, eval_seed)?;
     let env_steps = job.timesteps();

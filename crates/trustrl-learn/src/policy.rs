@@ -1,0 +1,136 @@
+//! Deterministic policies for evaluation, export and deployment: [`Policy`] is an MLP, optional
+//! observation normalization and an action head (argmax, tanh-rescaled or clipped), with an
+//! [`Actor::act`] that allocates nothing after construction, fit for a real-time control loop.
+//! [`evaluate`] runs any [`Actor`] for deterministic episodes.
+
+use crate::export::ActionHead;
+use crate::LearnError;
+use trustrl_env::wrappers::ObsNormStats;
+use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_nn::{Mlp, Workspace};
+
+/// Anything that maps an observation to an action.
+pub trait Actor {
+    fn act(&mut self, obs: &[f32]) -> Result<ActionRef<'_>, LearnError>;
+}
+
+/// An exported-style policy: `head(net(normalize(obs)))`.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    pub net: Mlp<f32>,
+    pub normalize: Option<ObsNormStats>,
+    pub head: ActionHead,
+    ws: Workspace<f32>,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
+impl Policy {
+    pub fn new(net: Mlp<f32>, normalize: Option<ObsNormStats>, head: ActionHead) -> Self {
+        let ws = net.workspace(1);
+        let (obs, action) = (vec![0.0; net.input_dim()], vec![0.0; net.output_dim()]);
+        Policy { net, normalize, head, ws, obs, action }
+    }
+}
+
+impl Actor for Policy {
+    fn act(&mut self, obs: &[f32]) -> Result<ActionRef<'_>, LearnError> {
+        if obs.len() != self.obs.len() {
+            return Err(LearnError::Config(format!(
+                "observation of {} values, policy takes {}",
+                obs.len(),
+                self.obs.len()
+            )));
+        }
+        self.obs.copy_from_slice(obs);
+        if let Some(n) = &self.normalize {
+            n.normalize(&mut self.obs);
+        }
+        let y = self.net.forward(&mut self.ws, &self.obs)?;
+        Ok(match &self.head {
+            ActionHead::Argmax => ActionRef::Discrete(crate::distributions::Categorical::mode(y)),
+            ActionHead::Tanh { low, high } => {
+                for (i, a) in self.action.iter_mut().enumerate() {
+                    *a = low[i] + 0.5 * (y[i].tanh() + 1.0) * (high[i] - low[i]);
+                }
+                ActionRef::Continuous(&self.action)
+            }
+            ActionHead::Clip { low, high } => {
+                for (i, a) in self.action.iter_mut().enumerate() {
+                    *a = y[i].clamp(low[i], high[i]);
+                }
+                ActionRef::Continuous(&self.action)
+            }
+        })
+    }
+}
+
+/// A discrete policy given as a closure `obs → action index`.
+pub struct FnActor<F>(pub F);
+
+impl<F: FnMut(&[f32]) -> usize> Actor for FnActor<F> {
+    fn act(&mut self, obs: &[f32]) -> Result<ActionRef<'_>, LearnError> {
+        Ok(ActionRef::Discrete((self.0)(obs)))
+    }
+}
+
+/// Longest evaluation episode where the environment sets no time limit (CliffWalking-v1): a greedy
+/// policy may walk in circles forever.
+pub const EVAL_MAX_STEPS: u32 = 10_000;
+
+/// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes (episode
+/// `i` reset with `seed + i`), each cut at the environment's time limit or [`EVAL_MAX_STEPS`].
+pub fn evaluate(
+    actor: &mut dyn Actor,
+    env_id: &str,
+    episodes: usize,
+    seed: u64,
+) -> Result<(f64, f64, f64), LearnError> {
+    let mut env = make(env_id)?;
+    let mut obs = vec![0.0f32; env.observation_space().flat_dim()];
+    let mut next = obs.clone();
+    let (mut rets, mut costs) = (Vec::new(), Vec::new());
+    for e in 0..episodes {
+        env.reset_into(Some(seed.wrapping_add(e as u64)), &mut obs)?;
+        let (mut r, mut cst) = (0.0, 0.0);
+        let limit = env.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
+        for _ in 0..limit {
+            let t = env.step_into(actor.act(&obs)?, &mut next)?;
+            std::mem::swap(&mut obs, &mut next);
+            r += t.reward;
+            cst += t.cost;
+            if t.terminated || t.truncated {
+                break;
+            }
+        }
+        rets.push(r);
+        costs.push(cst);
+    }
+    let k = episodes.max(1) as f64;
+    let mean = rets.iter().sum::<f64>() / k;
+    let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
+    Ok((mean, std, costs.iter().sum::<f64>() / k))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trustrl_nn::Activation;
+
+    #[test]
+    fn heads_map_the_last_layer_as_policy_json_says() {
+        let mut net = Mlp::<f32>::new(&[1, 2], &[Activation::Identity]).unwrap();
+        net.params.copy_from_slice(&[1.0, -3.0, 0.0, 0.0]); // y = (x, −3x)
+        let mut p = Policy::new(net.clone(), None, ActionHead::Argmax);
+        assert_eq!(p.act(&[1.0]).unwrap(), ActionRef::Discrete(0));
+        assert_eq!(p.act(&[-1.0]).unwrap(), ActionRef::Discrete(1));
+        let mut p = Policy::new(net.clone(), None, ActionHead::Clip { low: vec![-2.0; 2], high: vec![2.0; 2] });
+        assert_eq!(p.act(&[1.0]).unwrap(), ActionRef::Continuous(&[1.0, -2.0]));
+        let mut p = Policy::new(net, None, ActionHead::Tanh { low: vec![0.0; 2], high: vec![4.0; 2] });
+        match p.act(&[0.0]).unwrap() {
+            ActionRef::Continuous(a) => assert_eq!(a, &[2.0, 2.0]),
+            other => panic!("{other:?}"),
+        }
+        assert!(p.act(&[0.0, 1.0]).is_err());
+    }
+}

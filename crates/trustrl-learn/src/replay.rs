@@ -1,0 +1,134 @@
+//! The replay buffer every off-policy learner shares (DQN, DDPG, TD3, SAC): a ring of fixed capacity,
+//! allocated once, sampled uniformly with replacement. Only termination is stored as "done":
+//! truncated transitions keep bootstrapping from their next observation.
+
+use crate::checkpoint::{Array, Checkpoint};
+use crate::LearnError;
+use rand::Rng;
+
+/// Transitions `(obs, action, reward, next_obs, terminated)`; actions are `act_dim` floats (a
+/// discrete action is stored as its index).
+#[derive(Debug, Clone)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+}
+
+impl ReplayBuffer {
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+        let capacity = capacity.max(1);
+        ReplayBuffer {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            next_obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0.0; capacity * act_dim],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+    /// Stores a transition, overwriting the oldest when full.
+    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, next_obs: &[f32], terminated: bool) {
+        let (i, d, a) = (self.next, self.obs_dim, self.act_dim);
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+        self.actions[i * a..(i + 1) * a].copy_from_slice(action);
+        self.rewards[i] = reward;
+        self.terminated[i] = terminated;
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+    /// Fills `idx` with uniform draws (with replacement) from the stored transitions.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R, idx: &mut [usize]) {
+        for k in idx.iter_mut() {
+            *k = rng.random_range(0..self.len.max(1));
+        }
+    }
+    /// Copies transitions `idx` into minibatch rows.
+    pub fn gather(&self, idx: &[usize], obs: &mut [f32], actions: &mut [f32], next_obs: &mut [f32]) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        for (j, &k) in idx.iter().enumerate() {
+            obs[j * d..(j + 1) * d].copy_from_slice(&self.obs[k * d..(k + 1) * d]);
+            next_obs[j * d..(j + 1) * d].copy_from_slice(&self.next_obs[k * d..(k + 1) * d]);
+            actions[j * a..(j + 1) * a].copy_from_slice(&self.actions[k * a..(k + 1) * a]);
+        }
+    }
+    /// Reward and termination flag of transition `k`.
+    pub fn reward_terminated(&self, k: usize) -> (f32, bool) {
+        (self.rewards[k], self.terminated[k])
+    }
+
+    /// Writes the buffer into `ck` under `name.*`.
+    pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        ck.put_f32(&format!("{name}.obs"), &self.obs);
+        ck.put_f32(&format!("{name}.next_obs"), &self.next_obs);
+        ck.put_f32(&format!("{name}.actions"), &self.actions);
+        ck.put_f32(&format!("{name}.rewards"), &self.rewards);
+        ck.put(&format!("{name}.terminated"), Array::U8(self.terminated.iter().map(|&t| t as u8).collect()));
+        ck.put(&format!("{name}.len_next"), Array::U32(vec![self.len as u32, self.next as u32]));
+    }
+    /// Restores what [`ReplayBuffer::save`] wrote into a buffer of the same shape.
+    pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), LearnError> {
+        ck.load_f32(&format!("{name}.obs"), &mut self.obs)?;
+        ck.load_f32(&format!("{name}.next_obs"), &mut self.next_obs)?;
+        ck.load_f32(&format!("{name}.actions"), &mut self.actions)?;
+        ck.load_f32(&format!("{name}.rewards"), &mut self.rewards)?;
+        let term = ck.u8(&format!("{name}.terminated"))?;
+        match (term.len() == self.capacity, ck.u32(&format!("{name}.len_next"))?) {
+            (true, &[len, next]) if (len as usize) <= self.capacity && (next as usize) < self.capacity => {
+                self.terminated.iter_mut().zip(term).for_each(|(d, &t)| *d = t != 0);
+                (self.len, self.next) = (len as usize, next as usize);
+                Ok(())
+            }
+            _ => Err(LearnError::Config(format!("checkpoint `{name}`: replay buffer of another capacity"))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keeps_the_newest_and_truncation_is_not_done() {
+        let mut b = ReplayBuffer::new(3, 1, 2);
+        for i in 0..5 {
+            b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, &[i as f32 + 1.0], i == 4);
+        }
+        assert_eq!(b.len(), 3);
+        let mut kept: Vec<f32> = b.obs.clone();
+        kept.sort_by(f32::total_cmp);
+        assert_eq!(kept, vec![2.0, 3.0, 4.0]);
+        // Only the transition flagged terminated is stored as done.
+        assert_eq!(b.terminated.iter().filter(|&&t| t).count(), 1);
+        let (mut o, mut a, mut n) = ([0.0; 2], [0.0; 4], [0.0; 2]);
+        b.gather(&[0, 1], &mut o, &mut a, &mut n);
+        assert_eq!((o, a, n), ([3.0, 4.0], [3.0, -3.0, 4.0, -4.0], [4.0, 5.0]));
+        let mut ck = Checkpoint::new();
+        b.save(&mut ck, "r");
+        let mut back = ReplayBuffer::new(3, 1, 2);
+        back.load(&ck, "r").unwrap();
+        assert_eq!((back.obs, back.actions, back.len, back.next), (b.obs, b.actions, b.len, b.next));
+        assert!(ReplayBuffer::new(4, 1, 2).load(&ck, "r").is_err(), "another capacity is refused");
+    }
+}

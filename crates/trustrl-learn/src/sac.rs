@@ -1,0 +1,409 @@
+//! Soft Actor-Critic (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and Applications"), as
+//! Stable-Baselines3's SAC: a tanh-squashed Gaussian actor with the log-probability correction, twin
+//! critics with Polyak targets, clipped double-Q soft targets, and automatic entropy tuning toward a
+//! target entropy (or a fixed α).
+//!
+//! One gradient step, in SB3's order:
+//! 1. `a_π, log π = actor(s)` (reparameterized); α's loss `−log α · (log π + H̄)` and its Adam step,
+//!    with the α of *before* that step used below;
+//! 2. `y = r + γ (1 − terminated) (min_j Q'_j(s', a') − α log π(a'|s'))`, `a' ~ π(·|s')`;
+//! 3. each critic: one Adam step on `½ (Q_j(s, a) − y)²`;
+//! 4. the actor: one Adam step on `α log π(a_π|s) − min_j Q_j(s, a_π)` (critics after step 3);
+//! 5. Polyak update of the target critics.
+//!
+//! Targets bootstrap unless the transition terminated: truncated ones keep `γ·V(s')`. The critics'
+//! work (steps 2–4) runs on two threads when `threads = 2`, deterministically.
+
+use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::distributions::{SquashedGaussian, SquashedSample};
+use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic};
+use crate::LearnError;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use trustrl_nn::{Adam, Mlp, Workspace};
+
+/// SAC hyperparameters. Defaults are Stable-Baselines3's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Adam learning rate of actor, critics and α; default 3e-4.
+    pub learning_rate: f64,
+    /// Replay capacity; default 1,000,000.
+    pub buffer_size: usize,
+    /// Steps of uniformly random actions before learning; default 100.
+    pub learning_starts: u64,
+    /// Minibatch size; default 256.
+    pub batch_size: usize,
+    /// Polyak coefficient of the target critics; default 0.005.
+    pub tau: f64,
+    /// Discount; default 0.99.
+    pub gamma: f64,
+    /// Environment steps between training phases; default 1.
+    pub train_freq: u64,
+    /// Gradient steps per training phase; default 1.
+    pub gradient_steps: usize,
+    /// Gradient steps between target updates; default 1.
+    pub target_update_interval: usize,
+    /// A fixed entropy coefficient α; default none (tuned automatically).
+    pub ent_coef: Option<f64>,
+    /// Initial α when tuned; default 1.
+    pub ent_coef_init: f64,
+    /// Target entropy H̄ when tuned; default −(action dimension).
+    pub target_entropy: Option<f64>,
+    /// Hidden widths of actor and critics (ReLU); default [256, 256].
+    pub hidden: Vec<usize>,
+    /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
+    pub threads: usize,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            learning_rate: 3e-4,
+            buffer_size: 1_000_000,
+            learning_starts: 100,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            train_freq: 1,
+            gradient_steps: 1,
+            target_update_interval: 1,
+            ent_coef: None,
+            ent_coef_init: 1.0,
+            target_entropy: None,
+            hidden: vec![256, 256],
+            threads: 2,
+        }
+    }
+}
+
+impl SacConfig {
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("sac.{k}: {why}")));
+        if self.batch_size == 0 || self.buffer_size == 0 {
+            return bad("batch_size", "batch_size and buffer_size must be at least 1");
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if self.train_freq == 0 || self.target_update_interval == 0 {
+            return bad("train_freq", "train_freq and target_update_interval must be at least 1");
+        }
+        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+            return bad("learning_rate", "must be positive");
+        }
+        if self.ent_coef.is_some_and(|a| a.is_nan() || a < 0.0)
+            || self.ent_coef_init.is_nan()
+            || self.ent_coef_init <= 0.0
+        {
+            return bad("ent_coef", "must be non-negative (ent_coef_init positive)");
+        }
+        if !(1..=2).contains(&self.threads) {
+            return bad("threads", "must be 1 or 2");
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "widths must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// A SAC agent: the actor (mean and raw log-std heads), twin critics, α.
+pub struct Sac {
+    pub cfg: SacConfig,
+    /// `obs → hidden… → 2·act_dim`: the mean, then the raw log-std.
+    pub actor: Mlp<f32>,
+    pub critics: Vec<Critic>,
+    adam_actor: Adam<f32>,
+    log_alpha: Vec<f32>,
+    adam_alpha: Adam<f32>,
+    target_entropy: f64,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+/// Diagnostics of one training phase (SB3's names).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SacStats {
+    pub timesteps: u64,
+    pub actor_loss: f64,
+    pub critic_loss: f64,
+    pub ent_coef: f64,
+    pub ent_coef_loss: f64,
+    pub episode_return: f64,
+    pub episode_cost: f64,
+    pub episodes: usize,
+    pub gradient_steps: usize,
+    pub update_seconds: f64,
+    pub update_flops: f64,
+}
+
+impl Sac {
+    pub fn new(cfg: SacConfig, obs_dim: usize, act_dim: usize, seed: u64) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let actor = relu_mlp(obs_dim, &cfg.hidden, 2 * act_dim, &mut rng)?;
+        let critics = (0..2)
+            .map(|_| Critic::new(obs_dim, act_dim, &cfg.hidden, cfg.learning_rate, cfg.batch_size, &mut rng))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Sac {
+            adam_actor: Adam::new(actor.num_params(), cfg.learning_rate),
+            log_alpha: vec![cfg.ent_coef_init.ln() as f32],
+            adam_alpha: Adam::new(1, cfg.learning_rate),
+            target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
+            actor,
+            critics,
+            cfg,
+            obs_dim,
+            act_dim,
+        })
+    }
+    /// The current α.
+    pub fn ent_coef(&self) -> f64 {
+        self.cfg.ent_coef.unwrap_or((self.log_alpha[0] as f64).exp())
+    }
+    /// The deterministic `[-1, 1]` action `tanh(mean)` for one observation.
+    pub fn act(&self, ws: &mut Workspace<f32>, obs: &[f32], out: &mut [f32]) -> Result<(), LearnError> {
+        let y = self.actor.forward(ws, obs)?;
+        out.iter_mut().zip(y).for_each(|(o, &m)| *o = m.tanh());
+        Ok(())
+    }
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ck.put_f32("actor", &self.actor.params);
+        put_adam(ck, "adam_actor", &self.adam_actor);
+        ck.put_f32("log_alpha", &self.log_alpha);
+        put_adam(ck, "adam_alpha", &self.adam_alpha);
+        for (j, c) in self.critics.iter().enumerate() {
+            c.save(ck, &format!("critic{j}"));
+        }
+        Ok(())
+    }
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        ck.load_f32("actor", &mut self.actor.params)?;
+        load_adam(ck, "adam_actor", &mut self.adam_actor)?;
+        ck.load_f32("log_alpha", &mut self.log_alpha)?;
+        load_adam(ck, "adam_alpha", &mut self.adam_alpha)?;
+        for (j, c) in self.critics.iter_mut().enumerate() {
+            c.load(ck, &format!("critic{j}"))?;
+        }
+        Ok(())
+    }
+    /// Floating-point work of one gradient step at batch `b`.
+    pub fn update_flops(&self, b: usize) -> f64 {
+        self.actor.train_flops(b) + self.actor.forward_flops(b) + self.critics.iter().map(|c| c.flops(b)).sum::<f64>()
+    }
+}
+
+/// Minibatch memory of a SAC run (rewritten every gradient step).
+struct Scratch {
+    ws_pi: Workspace<f32>,
+    ws_next: Workspace<f32>,
+    ws1: Workspace<f32>,
+    idx: Vec<usize>,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    next: Vec<f32>,
+    eps: Vec<f32>,
+    pi: Vec<SquashedSample<f32>>,
+    next_pi: Vec<SquashedSample<f32>>,
+    x: Vec<f32>,
+    x_pi: Vec<f32>,
+    x_next: Vec<f32>,
+    a_pi: Vec<f32>,
+    a_next: Vec<f32>,
+    y: Vec<f32>,
+    d_out: Vec<f32>,
+    d_action: Vec<f32>,
+    grads: Vec<f32>,
+    unit: Vec<f32>,
+}
+
+/// A SAC training run in progress, advanced one `train_freq` block (and its training phase) at a time.
+pub struct SacRun<'a> {
+    pub agent: &'a mut Sac,
+    pub collector: Collector,
+    rng: rand_pcg::Pcg64Mcg,
+    updates: u64,
+    s: Scratch,
+}
+
+impl<'a> SacRun<'a> {
+    pub fn new(agent: &'a mut Sac, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let collector = Collector::new(env_id, agent.cfg.buffer_size, total_timesteps, seed)?;
+        let (d, a, b) = (agent.obs_dim, agent.act_dim, agent.cfg.batch_size);
+        if collector.obs_dim() != d || collector.act_dim() != a {
+            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+        }
+        let sample = SquashedSample {
+            action: vec![0.0; a],
+            log_prob: 0.0,
+            eps: vec![0.0; a],
+            log_std: vec![0.0; a],
+            unclamped: vec![true; a],
+        };
+        let s = Scratch {
+            ws_pi: agent.actor.workspace(b),
+            ws_next: agent.actor.workspace(b),
+            ws1: agent.actor.workspace(1),
+            idx: vec![0; b],
+            obs: vec![0.0; b * d],
+            act: vec![0.0; b * a],
+            next: vec![0.0; b * d],
+            eps: vec![0.0; a],
+            pi: vec![sample.clone(); b],
+            next_pi: vec![sample; b],
+            x: vec![0.0; b * (d + a)],
+            x_pi: vec![0.0; b * (d + a)],
+            x_next: vec![0.0; b * (d + a)],
+            a_pi: vec![0.0; b * a],
+            a_next: vec![0.0; b * a],
+            y: vec![0.0; b],
+            d_out: vec![0.0; b * 2 * a],
+            d_action: vec![0.0; a],
+            grads: vec![0.0; agent.actor.num_params()],
+            unit: vec![0.0; a],
+        };
+        Ok(SacRun { agent, collector, rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x5AC), updates: 0, s })
+    }
+    pub fn finished(&self) -> bool {
+        self.collector.finished()
+    }
+    pub fn timesteps(&self) -> u64 {
+        self.collector.t
+    }
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        self.agent.save(ck)?;
+        self.collector.save(ck)?;
+        ck.put_json("sac_run", &(&self.rng, self.updates))
+    }
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        self.agent.load(ck)?;
+        self.collector.load(ck)?;
+        (self.rng, self.updates) = ck.json("sac_run")?;
+        Ok(())
+    }
+
+    /// Steps the environment to the next multiple of `train_freq` (or the end), then trains if
+    /// learning has started.
+    pub fn iterate(&mut self) -> Result<Option<SacStats>, LearnError> {
+        let c = self.agent.cfg.clone();
+        let a = self.agent.act_dim;
+        loop {
+            let t = self.collector.t;
+            if t < c.learning_starts {
+                Collector::random_action(&mut self.rng, &mut self.s.unit);
+            } else {
+                // A stochastic action from the current policy.
+                let y = self.agent.actor.forward(&mut self.s.ws1, &self.collector.obs)?;
+                self.s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
+                let mut smp = std::mem::take(&mut self.s.pi[0]);
+                SquashedGaussian::forward(&y[..a], &y[a..], &self.s.eps, &mut smp);
+                self.s.unit.copy_from_slice(&smp.action);
+                self.s.pi[0] = smp;
+            }
+            self.collector.step(&self.s.unit)?;
+            let t = self.collector.t;
+            if t.is_multiple_of(c.train_freq) || self.collector.finished() {
+                break;
+            }
+        }
+        let t = self.collector.t;
+        if !t.is_multiple_of(c.train_freq) || t <= c.learning_starts {
+            return Ok(None);
+        }
+        let t_update = std::time::Instant::now();
+        let mut stats = SacStats { timesteps: t, gradient_steps: c.gradient_steps, ..Default::default() };
+        for _ in 0..c.gradient_steps {
+            self.gradient_step(&mut stats)?;
+        }
+        let n = c.gradient_steps.max(1) as f64;
+        stats.actor_loss /= n;
+        stats.critic_loss /= n;
+        stats.ent_coef_loss /= n;
+        stats.ent_coef = self.agent.ent_coef();
+        (stats.episode_return, stats.episode_cost, stats.episodes) = self.collector.take_finished();
+        stats.update_seconds = t_update.elapsed().as_secs_f64();
+        stats.update_flops = c.gradient_steps as f64 * self.agent.update_flops(c.batch_size);
+        Ok(Some(stats))
+    }
+
+    fn gradient_step(&mut self, stats: &mut SacStats) -> Result<(), LearnError> {
+        let agent = &mut *self.agent;
+        let s = &mut self.s;
+        let c = &agent.cfg;
+        let (d, a, b) = (agent.obs_dim, agent.act_dim, c.batch_size);
+        let buf = &self.collector.buf;
+        buf.sample(&mut self.rng, &mut s.idx);
+        buf.gather(&s.idx, &mut s.obs, &mut s.act, &mut s.next);
+
+        // 1. a_π ~ π(·|s), and α.
+        let out = agent.actor.forward(&mut s.ws_pi, &s.obs)?;
+        let mut mean_logp = 0.0f64;
+        for j in 0..b {
+            s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
+            let row = &out[j * 2 * a..(j + 1) * 2 * a];
+            SquashedGaussian::forward(&row[..a], &row[a..], &s.eps, &mut s.pi[j]);
+            s.a_pi[j * a..(j + 1) * a].copy_from_slice(&s.pi[j].action);
+            mean_logp += s.pi[j].log_prob as f64 / b as f64;
+        }
+        let alpha = agent.ent_coef();
+        if c.ent_coef.is_none() {
+            // ∂/∂log α of −log α · (log π + H̄), averaged over the batch.
+            let g = -(mean_logp + agent.target_entropy);
+            stats.ent_coef_loss += -(agent.log_alpha[0] as f64) * (mean_logp + agent.target_entropy);
+            agent.adam_alpha.step(&mut agent.log_alpha, &[g as f32]);
+        }
+        // 2. Soft targets from a' ~ π(·|s').
+        let out_next = agent.actor.forward(&mut s.ws_next, &s.next)?;
+        for j in 0..b {
+            s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
+            let row = &out_next[j * 2 * a..(j + 1) * 2 * a];
+            SquashedGaussian::forward(&row[..a], &row[a..], &s.eps, &mut s.next_pi[j]);
+            s.a_next[j * a..(j + 1) * a].copy_from_slice(&s.next_pi[j].action);
+        }
+        critic_input(&s.next, &s.a_next, d, a, &mut s.x_next);
+        critic_input(&s.obs, &s.act, d, a, &mut s.x);
+        critic_input(&s.obs, &s.a_pi, d, a, &mut s.x_pi);
+        let parallel = c.threads > 1;
+        let x_next = &s.x_next;
+        for_each_critic(&mut agent.critics, parallel, |cr| cr.target_q(x_next))?;
+        let (q0, q1) = (&agent.critics[0].q_next, &agent.critics[1].q_next);
+        for j in 0..b {
+            let (r, term) = buf.reward_terminated(s.idx[j]);
+            let v_next = q0[j].min(q1[j]) - alpha as f32 * s.next_pi[j].log_prob;
+            s.y[j] = r + if term { 0.0 } else { c.gamma as f32 * v_next };
+        }
+        // 3–4 (critic side). Each critic: its TD step, then Q(s, a_π) and ∂Q/∂a_π for the actor.
+        let (x, y, x_pi) = (&s.x, &s.y, &s.x_pi);
+        for_each_critic(&mut agent.critics, parallel, |cr| {
+            cr.update(x, y, 0.5)?;
+            cr.q_and_input_grad(x_pi)
+        })?;
+        stats.critic_loss += 0.5 * agent.critics.iter().map(|cr| cr.loss).sum::<f64>();
+        // 4. Actor: α log π(a_π|s) − min_j Q_j(s, a_π), mean over the batch.
+        let (c0, c1) = (&agent.critics[0], &agent.critics[1]);
+        let mut actor_loss = 0.0f64;
+        s.d_out.fill(0.0);
+        let inv_b = 1.0 / b as f32;
+        for j in 0..b {
+            let k = if c1.q_pi[j] < c0.q_pi[j] { c1 } else { c0 };
+            actor_loss += (alpha as f32 * s.pi[j].log_prob - k.q_pi[j]) as f64 / b as f64;
+            let row = &k.dq_dx[j * (d + a) + d..(j + 1) * (d + a)];
+            s.d_action.iter_mut().zip(row).for_each(|(g, &dq)| *g = -dq * inv_b);
+            let (dm, ds) = s.d_out[j * 2 * a..(j + 1) * 2 * a].split_at_mut(a);
+            SquashedGaussian::backward(&s.pi[j], alpha as f32 * inv_b, &s.d_action, dm, ds);
+        }
+        stats.actor_loss += actor_loss;
+        agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
+        agent.adam_actor.step(&mut agent.actor.params, &s.grads);
+        // 5. Targets.
+        self.updates += 1;
+        if self.updates.is_multiple_of(c.target_update_interval as u64) {
+            agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
+        }
+        Ok(())
+    }
+}
