@@ -9,13 +9,17 @@ cd "$(dirname "$0")/.."
 SEEDS=${SEEDS:-"0 1 2 3 4"}
 CONFIGS=("$@")
 [ ${#CONFIGS[@]} -gt 0 ] || CONFIGS=(configs/*.toml)
-cargo build --release -q -p trustrl-cli
-OUT=$(mktemp -d)
+# TRUSTRL=path/to/trustrl runs a given binary (e.g. a copy, while you rebuild).
+if [ -z "${TRUSTRL:-}" ]; then
+  cargo build --release -q -p trustrl-cli
+  TRUSTRL=target/release/trustrl
+fi
+OUT=${OUT:-$(mktemp -d)}
 printf '%-28s %5s %12s %9s %10s\n' config seed eval_return wall_s steps/s
 for cfg in "${CONFIGS[@]}"; do
   name=$(basename "$cfg" .toml)
   for s in $SEEDS; do
-    target/release/trustrl train "$cfg" --seed "$s" --out "$OUT/$name-$s" >/dev/null 2>&1
+    "$TRUSTRL" train "$cfg" --seed "$s" --out "$OUT/$name-$s" >/dev/null 2>&1
     python3 - "$OUT/$name-$s/summary.json" "$name" "$s" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
@@ -23,4 +27,4 @@ print(f"{sys.argv[2]:<28} {sys.argv[3]:>5} {d['eval_mean_return']:>12.1f} {d['wa
 PY
   done
 done
-rm -rf "$OUT"
+[ -n "${KEEP:-}" ] || rm -rf "$OUT"

@@ -54,6 +54,10 @@ pub struct SacConfig {
     pub hidden: Vec<usize>,
     /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
     pub threads: usize,
+    /// Exploration: the policy's noise ε is redrawn every this many steps (and at episode starts), so
+    /// that exploration is correlated in time, as SB3's gSDE with `sde_sample_freq` is; default 1
+    /// (independent noise each step, plain SAC).
+    pub noise_repeat: u64,
 }
 
 impl Default for SacConfig {
@@ -73,6 +77,7 @@ impl Default for SacConfig {
             target_entropy: None,
             hidden: vec![256, 256],
             threads: 2,
+            noise_repeat: 1,
         }
     }
 }
@@ -100,6 +105,9 @@ impl SacConfig {
             || self.ent_coef_init <= 0.0
         {
             return bad("ent_coef", "must be non-negative (ent_coef_init positive)");
+        }
+        if self.noise_repeat == 0 {
+            return bad("noise_repeat", "must be at least 1");
         }
         if !(1..=2).contains(&self.threads) {
             return bad("threads", "must be 1 or 2");
@@ -227,6 +235,9 @@ pub struct SacRun<'a> {
     pub collector: Collector,
     rng: rand_pcg::Pcg64Mcg,
     updates: u64,
+    /// The exploration noise ε in use and the steps it has been held.
+    explore_eps: Vec<f32>,
+    held: u64,
     s: Scratch,
 }
 
@@ -266,23 +277,50 @@ impl<'a> SacRun<'a> {
             grads: vec![0.0; agent.actor.num_params()],
             unit: vec![0.0; a],
         };
-        Ok(SacRun { agent, collector, rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x5AC), updates: 0, s })
+        Ok(SacRun {
+            agent,
+            collector,
+            rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x5AC),
+            updates: 0,
+            explore_eps: vec![0.0; a],
+            held: 0,
+            s,
+        })
     }
     pub fn finished(&self) -> bool {
         self.collector.finished()
     }
+    /// Fills the replay buffer with `n` uniformly random transitions (benchmarks).
+    pub fn fill_random(&mut self, n: usize) -> Result<(), LearnError> {
+        for _ in 0..n {
+            Collector::random_action(&mut self.rng, &mut self.s.unit);
+            self.collector.step(&self.s.unit)?;
+        }
+        Ok(())
+    }
+    /// Runs `n` gradient steps on the current buffer (benchmarks); returns their floating-point work.
+    pub fn train_steps(&mut self, n: usize) -> Result<f64, LearnError> {
+        let mut stats = Default::default();
+        let mut flops = 0.0;
+        for _ in 0..n {
+            self.gradient_step(&mut stats)?;
+            flops += self.agent.update_flops(self.agent.cfg.batch_size);
+        }
+        Ok(flops)
+    }
+
     pub fn timesteps(&self) -> u64 {
         self.collector.t
     }
     pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         self.agent.save(ck)?;
         self.collector.save(ck)?;
-        ck.put_json("sac_run", &(&self.rng, self.updates))
+        ck.put_json("sac_run", &(&self.rng, self.updates, &self.explore_eps, self.held))
     }
     pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
         self.agent.load(ck)?;
         self.collector.load(ck)?;
-        (self.rng, self.updates) = ck.json("sac_run")?;
+        (self.rng, self.updates, self.explore_eps, self.held) = ck.json("sac_run")?;
         Ok(())
     }
 
@@ -296,15 +334,20 @@ impl<'a> SacRun<'a> {
             if t < c.learning_starts {
                 Collector::random_action(&mut self.rng, &mut self.s.unit);
             } else {
-                // A stochastic action from the current policy.
+                // A stochastic action from the current policy (its noise held `noise_repeat` steps).
                 let y = self.agent.actor.forward(&mut self.s.ws1, &self.collector.obs)?;
-                self.s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
+                if self.held.is_multiple_of(c.noise_repeat) {
+                    self.explore_eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
+                }
+                self.held += 1;
                 let mut smp = std::mem::take(&mut self.s.pi[0]);
-                SquashedGaussian::forward(&y[..a], &y[a..], &self.s.eps, &mut smp);
+                SquashedGaussian::forward(&y[..a], &y[a..], &self.explore_eps, &mut smp);
                 self.s.unit.copy_from_slice(&smp.action);
                 self.s.pi[0] = smp;
             }
-            self.collector.step(&self.s.unit)?;
+            if self.collector.step(&self.s.unit)? {
+                self.held = 0;
+            }
             let t = self.collector.t;
             if t.is_multiple_of(c.train_freq) || self.collector.finished() {
                 break;

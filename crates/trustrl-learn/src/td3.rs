@@ -314,6 +314,25 @@ impl<'a> Td3Run<'a> {
     pub fn finished(&self) -> bool {
         self.collector.finished()
     }
+    /// Fills the replay buffer with `n` uniformly random transitions (benchmarks).
+    pub fn fill_random(&mut self, n: usize) -> Result<(), LearnError> {
+        for _ in 0..n {
+            Collector::random_action(&mut self.rng, &mut self.s.unit);
+            self.collector.step(&self.s.unit)?;
+        }
+        Ok(())
+    }
+    /// Runs `n` gradient steps on the current buffer (benchmarks); returns their floating-point work.
+    pub fn train_steps(&mut self, n: usize) -> Result<f64, LearnError> {
+        let mut stats = Default::default();
+        let mut flops = 0.0;
+        for _ in 0..n {
+            self.gradient_step(&mut stats)?;
+            flops += self.step_flops(1.0 / self.agent.cfg.policy_delay as f64);
+        }
+        Ok(flops)
+    }
+
     pub fn timesteps(&self) -> u64 {
         self.collector.t
     }
@@ -361,14 +380,18 @@ impl<'a> Td3Run<'a> {
         stats.actor_loss = if actor_steps == 0 { f64::NAN } else { stats.actor_loss / actor_steps as f64 };
         (stats.episode_return, stats.episode_cost, stats.episodes) = self.collector.take_finished();
         stats.update_seconds = t_update.elapsed().as_secs_f64();
-        let b = c.batch_size;
-        let critic_flops: f64 =
-            self.agent.critics.iter().map(|cr| cr.net.train_flops(b) + cr.net.forward_flops(b)).sum();
-        let actor_flops = self.agent.actor.forward_flops(b)
-            + (self.agent.actor.train_flops(b) + 2.0 * self.agent.critics[0].net.forward_flops(b)) * actor_steps as f64
-                / c.gradient_steps.max(1) as f64;
-        stats.update_flops = c.gradient_steps as f64 * (critic_flops + actor_flops);
+        stats.update_flops =
+            c.gradient_steps as f64 * self.step_flops(actor_steps as f64 / c.gradient_steps.max(1) as f64);
         Ok(Some(stats))
+    }
+
+    /// Floating-point work of a gradient step, with the actor updated in a fraction `actor` of them.
+    fn step_flops(&self, actor: f64) -> f64 {
+        let b = self.agent.cfg.batch_size;
+        let critics: f64 = self.agent.critics.iter().map(|cr| cr.net.train_flops(b) + cr.net.forward_flops(b)).sum();
+        let target_actor = self.agent.actor.forward_flops(b);
+        let actor_step = self.agent.actor.train_flops(b) + 2.0 * self.agent.critics[0].net.forward_flops(b);
+        critics + target_actor + actor * actor_step
     }
 
     /// One gradient step; returns whether the actor (and targets) were updated.

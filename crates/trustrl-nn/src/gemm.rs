@@ -118,6 +118,23 @@ fn gemm_isa<T: Float>(
         rows == 0 || cols == 0 || (rows - 1) * v.rs + (cols - 1) * v.cs < v.data.len()
     };
     assert!(fits(&a, m, k) && fits(&b, k, n) && (m - 1) * ldc + n <= c.len(), "gemm: view too short");
+    // A product with very few columns (an output layer of width 1 or 2, a critic's input gradient)
+    // whose A rows are contiguous is a handful of dot products per row: no tile padding, and B's
+    // few columns are the only thing packed.
+    if n <= THIN && k >= 16 && a.cs == 1 {
+        #[cfg(target_arch = "x86_64")]
+        if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
+            // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
+            unsafe {
+                let s32 = &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>);
+                let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
+                let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
+                let c32 = &mut *(c as *mut [T] as *mut [f32]);
+                return thin_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate);
+            }
+        }
+        return thin(scratch, m, k, n, a, b, c, ldc, accumulate);
+    }
     // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
     // width 1 or 2) computing Cᵀ = Bᵀ·Aᵀ wastes far less.
     let (mr, nr) = tile_shape::<T>(isa);
@@ -150,6 +167,120 @@ fn gemm_isa<T: Float>(
         }
     }
     driver::<T, 4, 8>(scratch, m, k, n, a, b, c, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
+}
+
+/// Widest product [`gemm`] computes as dot products (see `thin`).
+const THIN: usize = 4;
+
+/// `C = A·B` for `n ≤ THIN` columns and contiguous A rows: each B column is gathered once, then
+/// every entry is a dot product of an A row with it (two 16-lane accumulators).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn thin<T: Float>(
+    s: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if s.bpack.len() < n * k {
+        s.bpack.resize(n * k, T::ZERO);
+    }
+    for j in 0..n {
+        for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
+            *x = b.data[p * b.rs + j * b.cs];
+        }
+    }
+    let split = k / 32 * 32;
+    for r in 0..m {
+        let row = &a.data[r * a.rs..r * a.rs + k];
+        for j in 0..n {
+            let col = &s.bpack[j * k..(j + 1) * k];
+            let (mut lo, mut hi) = ([T::ZERO; 16], [T::ZERO; 16]);
+            for (ra, cb) in row[..split].chunks_exact(32).zip(col[..split].chunks_exact(32)) {
+                for i in 0..16 {
+                    lo[i] = ra[i].mul_add(cb[i], lo[i]);
+                    hi[i] = ra[16 + i].mul_add(cb[16 + i], hi[i]);
+                }
+            }
+            let mut dot = T::ZERO;
+            for i in 0..16 {
+                dot += lo[i] + hi[i];
+            }
+            for (&x, &y) in row[split..].iter().zip(&col[split..]) {
+                dot = x.mul_add(y, dot);
+            }
+            let dst = &mut c[r * ldc + j];
+            *dst = if accumulate { *dst + dot } else { dot };
+        }
+    }
+}
+
+/// [`thin`] for f32 with AVX2 + FMA intrinsics: four A rows at a time against one gathered B
+/// column, eight lanes each (every CPU with the AVX-512 kernel has AVX2 too).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn thin_avx2(
+    s: &mut GemmScratch<f32>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    use std::arch::x86_64::*;
+    if s.bpack.len() < n * k {
+        s.bpack.resize(n * k, 0.0);
+    }
+    for j in 0..n {
+        for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
+            *x = b.data[p * b.rs + j * b.cs];
+        }
+    }
+    let split = k / 8 * 8;
+    // Horizontal sum of the 8 lanes.
+    let hsum = |v: __m256| -> f32 {
+        let q = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+        let q = _mm_add_ps(q, _mm_movehl_ps(q, q));
+        _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)))
+    };
+    let mut r = 0;
+    while r < m {
+        let rows = (m - r).min(4);
+        let base: [usize; 4] = std::array::from_fn(|i| (r + i.min(rows - 1)) * a.rs);
+        // Every row read stays inside `a.data` (checked by the caller's view check).
+        let ptr = a.data.as_ptr();
+        for j in 0..n {
+            let col = &s.bpack[j * k..(j + 1) * k];
+            let cp = col.as_ptr();
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut p = 0;
+            while p < split {
+                let bv = _mm256_loadu_ps(cp.add(p));
+                for i in 0..4 {
+                    acc[i] = _mm256_fmadd_ps(_mm256_loadu_ps(ptr.add(base[i] + p)), bv, acc[i]);
+                }
+                p += 8;
+            }
+            for (i, acc_i) in acc.iter().enumerate().take(rows) {
+                let mut dot = hsum(*acc_i);
+                for (&x, &y) in a.data[base[i] + split..base[i] + k].iter().zip(&col[split..]) {
+                    dot = x.mul_add(y, dot);
+                }
+                let dst = &mut c[(r + i) * ldc + j];
+                *dst = if accumulate { *dst + dot } else { dot };
+            }
+        }
+        r += rows;
+    }
 }
 
 /// The `(MR, NR)` tile of the kernel that `gemm` will use for `T`.
@@ -431,7 +562,17 @@ mod tests {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5
         };
-        for &(m, k, n) in &[(1, 1, 1), (3, 5, 2), (8, 4, 16), (9, 17, 33), (64, 64, 2), (5, 0, 3), (70, 3, 129)] {
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (3, 5, 2),
+            (8, 4, 16),
+            (9, 17, 33),
+            (64, 64, 2),
+            (5, 0, 3),
+            (70, 3, 129),
+            (7, 40, 3),
+            (6, 16, 4),
+        ] {
             let av: Vec<f64> = (0..m * k).map(|_| rnd()).collect();
             let bv: Vec<f64> = (0..k * n).map(|_| rnd()).collect();
             for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {

@@ -11,6 +11,24 @@ pub enum Bench {
     Env(EnvArgs),
     /// MLP update throughput (forward, MSE, backward, Adam; one thread) next to the GEMM roofline.
     Nn(NnArgs),
+    /// Full SAC and TD3 gradient steps (Pendulum-v1 shapes) on 1 and 2 threads, next to the roofline.
+    Offpolicy(OffArgs),
+}
+
+#[derive(clap::Args)]
+pub struct OffArgs {
+    /// Gradient steps to time per configuration.
+    #[arg(long, default_value_t = 300)]
+    steps: usize,
+    /// Hidden width of SAC's actor and critics (two layers).
+    #[arg(long, default_value_t = 256)]
+    width: usize,
+    /// Minibatch size.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -61,7 +79,67 @@ pub fn run(b: Bench) -> anyhow::Result<ExitCode> {
     match b {
         Bench::Env(a) => bench_env(a),
         Bench::Nn(a) => bench_nn(a),
+        Bench::Offpolicy(a) => bench_offpolicy(a),
     }
+}
+
+fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
+    use trustrl_learn::sac::{Sac, SacConfig, SacRun};
+    use trustrl_learn::td3::{Td3, Td3Config, Td3Run};
+    if a.steps == 0 || a.width == 0 || a.batch == 0 {
+        return usage("--steps, --width and --batch must be positive");
+    }
+    let roof = trustrl_nn::bench::gemm_gflops(256, 1.0);
+    let mut rows = Vec::new();
+    for threads in [1, 2] {
+        let cfg = SacConfig { hidden: vec![a.width; 2], batch_size: a.batch, threads, ..SacConfig::default() };
+        let mut agent = Sac::new(cfg, 3, 1, 0)?;
+        let mut run = SacRun::new(&mut agent, "Pendulum-v1", 1_000_000, 0)?;
+        run.fill_random(2_000)?;
+        run.train_steps(20)?; // warm-up
+        let t = Instant::now();
+        let flops = run.train_steps(a.steps)?;
+        let s = t.elapsed().as_secs_f64();
+        rows.push((
+            format!("sac {0}x{0} batch {1}", a.width, a.batch),
+            threads,
+            a.steps as f64 / s,
+            flops / a.steps as f64,
+            flops / s / 1e9,
+        ));
+        let cfg = Td3Config { batch_size: a.batch, threads, ..Td3Config::default() };
+        let mut agent = Td3::new(cfg, 3, 1, 0)?;
+        let mut run = Td3Run::new(&mut agent, "Pendulum-v1", 1_000_000, 0)?;
+        run.fill_random(2_000)?;
+        run.train_steps(20)?;
+        let t = Instant::now();
+        let flops = run.train_steps(a.steps)?;
+        let s = t.elapsed().as_secs_f64();
+        rows.push((
+            format!("td3 400x300 batch {}", a.batch),
+            threads,
+            a.steps as f64 / s,
+            flops / a.steps as f64,
+            flops / s / 1e9,
+        ));
+    }
+    if a.json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(n, th, ups, f, g)| serde_json::json!({"name": n, "threads": th, "updates_per_s": ups, "flops_per_update": f, "gflops": g}))
+            .collect();
+        println!("{}", serde_json::json!({"gemm_gflops_one_core": roof, "runs": v}));
+    } else {
+        println!("GEMM roofline (one core, 256³ f32): {roof:.1} GFLOP/s");
+        for (n, th, ups, f, g) in &rows {
+            println!(
+                "{n:<26} threads {th}: {ups:>7.1} updates/s  {:>6.1} MFLOP/update  {g:>6.1} GFLOP/s ({:.0}% of one core)",
+                f / 1e6,
+                100.0 * g / roof
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
