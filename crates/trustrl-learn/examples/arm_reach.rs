@@ -7,26 +7,14 @@
 use trustrl_env::robotics::TwoLinkArm;
 use trustrl_env::wrappers::Wrapper;
 use trustrl_env::{ActionRef, Env};
-use trustrl_learn::export::{normalization, read_policy, ActionHead};
-use trustrl_learn::policy::{Actor, Policy};
+use trustrl_learn::export::load_policy;
+use trustrl_learn::policy::Actor;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let dir = std::path::PathBuf::from(args.get(1).ok_or("usage: arm_reach RUN_DIR [EPISODES]")?);
     let episodes: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(100);
-    let (doc, net) = read_policy(&dir)?;
-    let f = |k: &str| -> Vec<f32> {
-        doc["action"][k]
-            .as_array()
-            .map(|a| a.iter().filter_map(|v| v.as_f64()).map(|v| v as f32).collect())
-            .unwrap_or_default()
-    };
-    let head = match doc["action"]["kind"].as_str() {
-        Some("tanh") => ActionHead::Tanh { low: f("low"), high: f("high") },
-        Some("clip") => ActionHead::Clip { low: f("low"), high: f("high") },
-        other => return Err(format!("not a continuous policy: {other:?}").into()),
-    };
-    let mut policy = Policy::new(net, normalization(&doc), head);
+    let (_, mut policy) = load_policy(&dir)?;
     let (mut ret_sum, mut dist_sum, mut within) = (0.0, 0.0, 0);
     for e in 0..episodes {
         let mut env = trustrl_env::wrappers::TimeLimit::new(TwoLinkArm::new(), 100);

@@ -53,6 +53,11 @@ pub struct TrainConfig {
     /// one); default 25,000 (the zoo's).
     #[serde(default = "default_eval_freq")]
     pub eval_freq: u64,
+    /// Export the policy of the best periodic evaluation instead of the final one (SB3's
+    /// `EvalCallback` best model); `summary.json` then also gives the final policy's evaluation. The
+    /// periodic evaluations use other episode seeds than the final one. Default false.
+    #[serde(default)]
+    pub keep_best: bool,
     /// Environment steps between checkpoints (0 = only when stopping and at the end); default 50,000.
     #[serde(default = "default_checkpoint_freq")]
     pub checkpoint_freq: u64,

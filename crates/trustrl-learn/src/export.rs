@@ -100,6 +100,24 @@ pub fn first_outputs(net: &Mlp<f32>, n: usize) -> Mlp<f32> {
     cut
 }
 
+/// Reads an exported policy as a ready-to-run [`crate::policy::Policy`] (network, normalization and
+/// action head), with its `policy.json`.
+pub fn load_policy(dir: &Path) -> Result<(Value, crate::policy::Policy), LearnError> {
+    let (doc, net) = read_policy(dir)?;
+    let bound = |k: &str| -> Result<Vec<f32>, LearnError> {
+        let v = doc["action"][k].as_array().ok_or_else(|| err(format!("policy.json: action without `{k}`")))?;
+        Ok(v.iter().filter_map(Value::as_f64).map(|x| x as f32).collect())
+    };
+    let head = match doc["action"]["kind"].as_str() {
+        Some("argmax") => ActionHead::Argmax,
+        Some("tanh") => ActionHead::Tanh { low: bound("low")?, high: bound("high")? },
+        Some("clip") => ActionHead::Clip { low: bound("low")?, high: bound("high")? },
+        other => return Err(err(format!("policy.json: unknown action kind {other:?}"))),
+    };
+    let policy = crate::policy::Policy::new(net, normalization(&doc), head);
+    Ok((doc, policy))
+}
+
 /// The observation normalization of a read-back `policy.json`, if any.
 pub fn normalization(doc: &Value) -> Option<ObsNormStats> {
     let n = &doc["observation"]["normalize"];

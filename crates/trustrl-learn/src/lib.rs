@@ -4,16 +4,24 @@
 //! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
 //!
 //! Principal types:
-//! - [`ppo::Ppo`], the on-policy learner: PPO with [`ppo::PpoConfig`], and A2C as its configuration
-//!   [`ppo::A2cConfig`]; optional VecNormalize-style observation/reward normalization;
+//! - [`ppo::Ppo`], the on-policy learner: PPO with [`ppo::PpoConfig`] (categorical head, or a
+//!   Gaussian head with a state-independent log-std for `Box` actions), and A2C as its
+//!   configuration [`ppo::A2cConfig`]; optional VecNormalize-style observation/reward normalization;
 //! - [`reinforce::Reinforce`] (REINFORCE with a learned baseline);
-//! - [`dqn::Dqn`] (DQN / Double DQN with a bounded [`dqn::ReplayBuffer`]);
+//! - [`dqn::Dqn`] (DQN / Double DQN), [`sac::Sac`] (SAC with automatic entropy tuning) and
+//!   [`td3::Td3`] (TD3, and DDPG as [`td3::DdpgConfig`]), sharing [`replay::ReplayBuffer`] and the
+//!   parts in [`offpolicy`] ([`offpolicy::Collector`], [`offpolicy::Critic`], noises, action scaling);
 //! - [`tabular`] (Q-learning, SARSA, Expected SARSA);
-//! - [`config::TrainConfig`] (TOML, unknown keys rejected by name) and [`run::train`], which writes a
-//!   run folder (`config.toml`, `metrics.csv`, `summary.json`, and for network policies the exported
-//!   `policy.json` + `policy.safetensors`, see [`export`]).
+//! - each learner's `…Run` (e.g. [`ppo::PpoRun`]): a training run advanced one unit at a time, with
+//!   `save` / `load` into a [`checkpoint::Checkpoint`] for bit-for-bit resume;
+//! - [`config::TrainConfig`] (TOML, unknown keys rejected by name) and [`run::run`], which drives any
+//!   of them and writes a run folder (`config.toml`, `metrics.csv`, `evaluations.csv`,
+//!   `checkpoint.safetensors`, `summary.json`, and for network policies the exported
+//!   `policy.json` + `policy.safetensors`, see [`export`]);
+//! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment.
 //!
-//! Building blocks: [`gae::gae`], [`distributions::Categorical`].
+//! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
+//! [`distributions::SquashedGaussian`].
 
 pub mod checkpoint;
 pub mod config;

@@ -45,6 +45,10 @@ pub struct Summary {
     /// Wall-clock spent in gradient updates and their achieved GFLOP/s (network algorithms; 0 else).
     pub update_seconds: f64,
     pub update_gflops: f64,
+    /// With `keep_best`: the step of the periodic evaluation whose policy was exported (and
+    /// evaluated above), and the final policy's evaluation mean.
+    pub best_policy_timesteps: Option<u64>,
+    pub final_policy_eval_mean_return: Option<f64>,
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> LearnError + '_ {
@@ -406,6 +410,17 @@ struct DriverState {
     elapsed_s: f64,
     /// The config the run was started with, as TOML: resuming under another is refused.
     config: String,
+    /// With `keep_best`: the best periodic evaluation so far and its policy.
+    best: Option<BestPolicy>,
+}
+
+/// A policy kept for its periodic evaluation score.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BestPolicy {
+    timesteps: u64,
+    score: f64,
+    params: Vec<f32>,
+    normalize: Option<ObsNormStats>,
 }
 
 /// Trains per `cfg` to the end, from scratch, writing into `out` (created if missing).
@@ -550,7 +565,10 @@ fn drive(
         "timesteps,eval_mean_return,eval_std_return,eval_mean_cost",
         resumed.then_some(st.evaluations_bytes),
     )?;
+    // The final evaluation's episodes are seeded apart from the periodic ones, so that a policy kept
+    // for its periodic score (`keep_best`) is measured on episodes it was not selected on.
     let eval_seed = cfg.seed.wrapping_add(1_000_000);
+    let periodic_seed = cfg.seed.wrapping_add(2_000_000);
     let t0 = Instant::now();
     let elapsed = |st: &DriverState| st.elapsed_s + t0.elapsed().as_secs_f64();
     let save = |job: &dyn Job, st: &mut DriverState, metrics: &mut Log, evals: &mut Log| -> Result<(), LearnError> {
@@ -581,8 +599,20 @@ fn drive(
         }
         let now = job.timesteps();
         if due(cfg.eval_freq, before, now) {
-            let (m, s, c) = job.greedy().evaluate(&cfg.env, cfg.eval_episodes, eval_seed)?;
+            let mut greedy = job.greedy();
+            let (m, s, c) = greedy.evaluate(&cfg.env, cfg.eval_episodes, periodic_seed)?;
             evals.line(&csv(&[&now, &m, &s, &c]));
+            if let (true, Greedy::Policy(p)) = (cfg.keep_best, &greedy) {
+                // Ties go to the later (longer-trained) policy.
+                if st.best.as_ref().is_none_or(|b| m >= b.score) {
+                    st.best = Some(BestPolicy {
+                        timesteps: now,
+                        score: m,
+                        params: p.net.params.clone(),
+                        normalize: p.normalize.clone(),
+                    });
+                }
+            }
         }
         if due(cfg.checkpoint_freq, before, now) {
             save(job, &mut st, &mut metrics, &mut evals)?;
@@ -595,6 +625,13 @@ fn drive(
     let train_s = elapsed(&st);
     save(job, &mut st, &mut metrics, &mut evals)?;
     let mut greedy = job.greedy();
+    let (mut best_policy_timesteps, mut final_policy_eval_mean_return) = (None, None);
+    if let (Some(best), Greedy::Policy(p)) = (&st.best, &mut greedy) {
+        final_policy_eval_mean_return = Some(evaluate(p, &cfg.env, cfg.eval_episodes, eval_seed)?.0);
+        best_policy_timesteps = Some(best.timesteps);
+        p.net.params.clone_from(&best.params);
+        p.normalize.clone_from(&best.normalize);
+    }
     if let Greedy::Policy(p) = &greedy {
         export::write_policy(out, &cfg.env, &p.net, &p.head, p.normalize.as_ref())?;
     }
@@ -615,6 +652,8 @@ fn drive(
         updates: st.updates,
         update_seconds: st.update_seconds,
         update_gflops: if st.update_seconds > 0.0 { st.update_flops / st.update_seconds / 1e9 } else { 0.0 },
+        best_policy_timesteps,
+        final_policy_eval_mean_return,
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

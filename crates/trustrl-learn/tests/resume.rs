@@ -70,13 +70,40 @@ fn a2c_resumes_bitwise() {
 }
 
 #[test]
-fn dqn_with_its_replay_buffer_resumes_bitwise() {
+fn dqn_with_its_replay_buffer_and_kept_best_policy_resumes_bitwise() {
     let toml = format!(
-        "env = \"CartPole-v1\"\nalgo = \"dqn\"\ntotal_timesteps = 4000\n{EVERY}\
+        "env = \"CartPole-v1\"\nalgo = \"dqn\"\ntotal_timesteps = 4000\nkeep_best = true\n{EVERY}\
          [dqn]\nlearning_starts = 500\ntrain_freq = 64\ngradient_steps = 8\nbuffer_size = 3000\n\
          target_update_interval = 200\ndouble_dqn = true\n"
     );
     check_resume_is_bitwise("dqn", &toml, 2100, true);
+}
+
+#[test]
+fn sac_resumes_bitwise() {
+    let toml = format!(
+        "env = \"Pendulum-v1\"\nalgo = \"sac\"\ntotal_timesteps = 3000\n{EVERY}\
+         [sac]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\nnoise_repeat = 4\n"
+    );
+    check_resume_is_bitwise("sac", &toml, 1234, true);
+}
+
+#[test]
+fn td3_resumes_bitwise() {
+    let toml = format!(
+        "env = \"MountainCarContinuous-v0\"\nalgo = \"td3\"\ntotal_timesteps = 3000\n{EVERY}\
+         [td3]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\nnoise_type = \"ornstein-uhlenbeck\"\n"
+    );
+    check_resume_is_bitwise("td3", &toml, 1500, true);
+}
+
+#[test]
+fn gaussian_ppo_resumes_bitwise() {
+    let toml = format!(
+        "env = \"TwoLinkArm-v0\"\nalgo = \"ppo\"\ntotal_timesteps = 4096\n{EVERY}\
+         [ppo]\nn_envs = 2\nn_steps = 128\nnormalize_obs = true\n"
+    );
+    check_resume_is_bitwise("ppo-gauss", &toml, 2000, true);
 }
 
 #[test]

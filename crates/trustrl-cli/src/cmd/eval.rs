@@ -1,8 +1,7 @@
 use crate::usage;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use trustrl_learn::distributions::Categorical;
-use trustrl_learn::ppo::evaluate;
+use trustrl_learn::policy::evaluate;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,22 +23,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if !a.run.join("policy.json").exists() {
         return usage(format!("{} holds no exported policy (policy.json)", a.run.display()));
     }
-    let (doc, net) = trustrl_learn::export::read_policy(&a.run)?;
-    if doc["action"]["kind"] != "argmax" {
-        return usage("only discrete (argmax) policies can be evaluated so far");
-    }
+    let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run)?;
     let env = doc["env"].as_str().unwrap_or_default().to_string();
-    let norm = trustrl_learn::export::normalization(&doc);
-    let mut ws = net.workspace(1);
-    let mut o = Vec::new();
-    let mut policy = |obs: &[f32]| {
-        o.clear();
-        o.extend_from_slice(obs);
-        if let Some(n) = &norm {
-            n.normalize(&mut o);
-        }
-        net.forward(&mut ws, &o).map(Categorical::mode).unwrap_or(0)
-    };
     let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
     if a.json {
         println!(
