@@ -131,3 +131,22 @@ fn resuming_under_another_config_or_without_a_checkpoint_is_refused() {
     assert!(e.to_string().contains("another config"), "{e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn sac_and_td3_results_do_not_depend_on_the_critic_threads() {
+    for (algo, extra) in [("sac", "noise_repeat = 2\n"), ("td3", "noise_type = \"normal\"\n")] {
+        let policy = |threads: usize| {
+            let toml = format!(
+                "env = \"Pendulum-v1\"\nalgo = \"{algo}\"\ntotal_timesteps = 1500\neval_freq = 0\neval_episodes = 1\n\
+                 [{algo}]\nhidden = [32, 32]\nlearning_starts = 300\nbatch_size = 32\nthreads = {threads}\n{extra}"
+            );
+            let cfg = TrainConfig::from_toml(&toml, &[]).unwrap();
+            let d = dir(&format!("{algo}-threads-{threads}"));
+            run(&cfg, &d, &RunOptions::default(), |_| {}).unwrap();
+            let bytes = std::fs::read(d.join("policy.safetensors")).unwrap();
+            let _ = std::fs::remove_dir_all(&d);
+            bytes
+        };
+        assert!(policy(1) == policy(2), "{algo}: one and two critic threads trained different policies");
+    }
+}

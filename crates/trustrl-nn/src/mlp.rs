@@ -213,11 +213,11 @@ impl<T: Float> Mlp<T> {
             match layer.activation {
                 Activation::Identity => {}
                 Activation::Tanh => dz.iter_mut().zip(out).for_each(|(g, &a)| *g *= T::ONE - a * a),
-                Activation::Relu => dz.iter_mut().zip(out).for_each(|(g, &a)| {
-                    if a <= T::ZERO {
-                        *g = T::ZERO
-                    }
-                }),
+                // A select, not a conditional store: it vectorizes and never mispredicts (a ReLU
+                // mask is a coin flip per unit).
+                Activation::Relu => {
+                    dz.iter_mut().zip(out).for_each(|(g, &a)| *g = if a > T::ZERO { *g } else { T::ZERO })
+                }
             }
             let input = &acts[l][..batch * i];
             if let Some(g) = grads.as_deref_mut() {
