@@ -29,6 +29,7 @@ pub mod distributions;
 pub mod dqn;
 pub mod export;
 pub mod gae;
+pub mod lagrange;
 pub mod offpolicy;
 pub mod policy;
 pub mod ppo;
