@@ -18,7 +18,9 @@
 //!   of them and writes a run folder (`config.toml`, `metrics.csv`, `evaluations.csv`,
 //!   `checkpoint.safetensors`, `summary.json`, and for network policies the exported
 //!   `policy.json` + `policy.safetensors`, see [`export`]);
-//! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment.
+//! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment;
+//! - [`lagrange`]: Lagrange multipliers for cost constraints ([`lagrange::Lagrange`],
+//!   [`lagrange::PidLagrangian`]), the parts the constrained learners are composed from.
 //!
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
 //! [`distributions::SquashedGaussian`].
