@@ -1,4 +1,5 @@
-//! Times the GEMM on the shapes an MLP update produces (`cargo run --release --example gemm_shapes`).
+//! Times the GEMM on the shapes an MLP update produces:
+//! `cargo run --release -p trustrl-nn --example gemm_shapes`.
 use std::time::Instant;
 use trustrl_nn::gemm::{gemm, GemmScratch, MatRef};
 
