@@ -164,6 +164,15 @@ impl Collector {
     pub fn random_action<R: Rng + ?Sized>(rng: &mut R, out: &mut [f32]) {
         out.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
     }
+    /// Steps `n` times with uniformly random actions (benchmarks fill the buffer this way).
+    pub fn fill_random<R: Rng + ?Sized>(&mut self, rng: &mut R, n: usize) -> Result<(), LearnError> {
+        let mut unit = vec![0.0; self.act_dim()];
+        for _ in 0..n {
+            Self::random_action(rng, &mut unit);
+            self.step(&unit)?;
+        }
+        Ok(())
+    }
     /// Steps with the `[-1, 1]` action `unit`, stores the transition, resets at episode ends.
     /// Returns whether an episode ended.
     pub fn step(&mut self, unit: &[f32]) -> Result<bool, LearnError> {

@@ -104,6 +104,12 @@ fn argmax(net: &Mlp<f32>, normalize: Option<&ObsNormStats>) -> Greedy<'static> {
     Greedy::Policy(Policy::new(net.clone(), normalize.cloned(), ActionHead::Argmax))
 }
 
+/// A deterministic policy `low + (tanh(net(obs)) + 1)/2 · (high − low)` (SAC's mean, TD3's actor).
+fn tanh_policy(net: Mlp<f32>, scale: &crate::offpolicy::ActionScale) -> Greedy<'static> {
+    let head = ActionHead::Tanh { low: scale.low.clone(), high: scale.high.clone() };
+    Greedy::Policy(Policy::new(net, None, head))
+}
+
 /// One logged unit of training.
 struct Row {
     csv: String,
@@ -321,8 +327,7 @@ impl Job for SacRun<'_> {
     }
     fn greedy(&self) -> Greedy<'_> {
         let scale = &self.collector.scale;
-        let head = ActionHead::Tanh { low: scale.low.clone(), high: scale.high.clone() };
-        Greedy::Policy(Policy::new(export::first_outputs(&self.agent.actor, scale.dim()), None, head))
+        tanh_policy(export::first_outputs(&self.agent.actor, scale.dim()), scale)
     }
 }
 
@@ -363,9 +368,7 @@ impl Job for Td3Run<'_> {
         Td3Run::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
-        let scale = &self.collector.scale;
-        let head = ActionHead::Tanh { low: scale.low.clone(), high: scale.high.clone() };
-        Greedy::Policy(Policy::new(self.agent.actor.clone(), None, head))
+        tanh_policy(self.agent.actor.clone(), &self.collector.scale)
     }
 }
 

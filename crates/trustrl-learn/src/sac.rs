@@ -292,11 +292,7 @@ impl<'a> SacRun<'a> {
     }
     /// Fills the replay buffer with `n` uniformly random transitions (benchmarks).
     pub fn fill_random(&mut self, n: usize) -> Result<(), LearnError> {
-        for _ in 0..n {
-            Collector::random_action(&mut self.rng, &mut self.s.unit);
-            self.collector.step(&self.s.unit)?;
-        }
-        Ok(())
+        self.collector.fill_random(&mut self.rng, n)
     }
     /// Runs `n` gradient steps on the current buffer (benchmarks); returns their floating-point work.
     pub fn train_steps(&mut self, n: usize) -> Result<f64, LearnError> {

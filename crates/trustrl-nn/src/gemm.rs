@@ -172,6 +172,19 @@ fn gemm_isa<T: Float>(
 /// Widest product [`gemm`] computes as dot products (see `thin`).
 const THIN: usize = 4;
 
+/// Copies B's `n` columns (each `k` long) contiguously into the scratch, for the thin products.
+#[inline(always)]
+fn gather_columns<T: Float>(s: &mut GemmScratch<T>, k: usize, n: usize, b: &MatRef<'_, T>) {
+    if s.bpack.len() < n * k {
+        s.bpack.resize(n * k, T::ZERO);
+    }
+    for j in 0..n {
+        for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
+            *x = b.data[p * b.rs + j * b.cs];
+        }
+    }
+}
+
 /// `C = A·B` for `n ≤ THIN` columns and contiguous A rows: each B column is gathered once, then
 /// every entry is a dot product of an A row with it (two 16-lane accumulators).
 #[inline(always)]
@@ -187,14 +200,7 @@ fn thin<T: Float>(
     ldc: usize,
     accumulate: bool,
 ) {
-    if s.bpack.len() < n * k {
-        s.bpack.resize(n * k, T::ZERO);
-    }
-    for j in 0..n {
-        for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
-            *x = b.data[p * b.rs + j * b.cs];
-        }
-    }
+    gather_columns(s, k, n, &b);
     let split = k / 32 * 32;
     for r in 0..m {
         let row = &a.data[r * a.rs..r * a.rs + k];
@@ -237,14 +243,7 @@ unsafe fn thin_avx2(
     accumulate: bool,
 ) {
     use std::arch::x86_64::*;
-    if s.bpack.len() < n * k {
-        s.bpack.resize(n * k, 0.0);
-    }
-    for j in 0..n {
-        for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
-            *x = b.data[p * b.rs + j * b.cs];
-        }
-    }
+    gather_columns(s, k, n, &b);
     let split = k / 8 * 8;
     // Horizontal sum of the 8 lanes.
     let hsum = |v: __m256| -> f32 {
