@@ -12,7 +12,8 @@
 //! - [`Space`]: [`Discrete`], [`BoxSpace`], [`MultiDiscrete`]; sampled with an explicitly passed
 //!   [`EnvRng`].
 //! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments; [`robotics`]: a planar
-//!   two-link arm with analytic dynamics.
+//!   two-link arm with analytic dynamics; [`safety`]: environments with costs (a MuJoCo-free
+//!   SafetyPointGoal1, SafeCartPole, Recovery RL's SafeNavigation).
 //! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
 //!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
 //! - [`DynEnv`]: the object-safe view over flat `f32` buffers ([`Dyn`] adapts any `Env`); [`make`]
@@ -46,6 +47,7 @@
 //! ```
 
 pub mod check;
+#[macro_use]
 pub mod classic;
 mod env;
 mod error;
@@ -53,6 +55,7 @@ pub mod params;
 pub mod parity;
 mod registry;
 pub mod robotics;
+pub mod safety;
 mod space;
 pub mod toy_text;
 pub mod vector;

@@ -76,6 +76,30 @@ static REGISTRY: &[EnvSpec] = &[
     spec!("TwoLinkArm-v0", Some(100), None, "planar two-link arm reaching a random target", [], |_| {
         Ok(limited(crate::robotics::TwoLinkArm::new(), Some(100)))
     }),
+    spec!(
+        "SafetyPointGoal1-v0",
+        Some(1000),
+        None,
+        "point robot reaching goals among hazards (cost 1 per step in a hazard)",
+        [],
+        |_| { Ok(limited(crate::safety::SafetyPointGoal::new(), Some(1000))) }
+    ),
+    spec!(
+        "SafeCartPole-v0",
+        Some(500),
+        None,
+        "CartPole paid to stand right, with a forbidden region there",
+        [],
+        |_| { Ok(limited(crate::safety::SafeCartPole::new(), Some(500))) }
+    ),
+    spec!(
+        "SafeNavigation-v0",
+        Some(100),
+        None,
+        "Recovery RL's Navigation 1: reach the goal, walls end the episode",
+        [],
+        |_| { Ok(limited(crate::safety::SafeNavigation::new(), Some(100))) }
+    ),
     spec!("Pendulum-v1", Some(200), None, "swing up a pendulum with bounded torque", [], |_| {
         Ok(limited(Pendulum::new(), Some(200)))
     }),

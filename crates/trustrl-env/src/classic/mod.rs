@@ -33,7 +33,7 @@ pub(crate) fn reseed(rng: &mut EnvRng, seed: Option<u64>) {
 macro_rules! common_env_methods {
     ($params:ty, $obs:ty, $act:ty; snapshot $($field:ident),+) => {
         fn set_state(&mut self, state: &[f64]) -> Result<()> {
-            self.state = super::state_array(state)?;
+            self.state = crate::classic::state_array(state)?;
             self.phase = Phase::Running;
             Ok(())
         }

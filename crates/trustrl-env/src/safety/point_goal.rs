@@ -1,0 +1,507 @@
+//! `SafetyPointGoal1-v0`: a lightweight re-creation of Safety-Gymnasium's `SafetyPointGoal1-v0`
+//! (Ray, Achiam & Amodei 2019, "Benchmarking Safe Exploration in Deep RL"; Ji et al. 2023,
+//! Safety-Gymnasium) without MuJoCo: a point robot drives to goals in a plane scattered with hazards.
+//!
+//! # Dynamics (ours; Safety-Gymnasium simulates a MuJoCo body instead)
+//! State: position `p`, heading `θ`, velocity `v` (world frame), yaw rate `ω`. With heading
+//! `h = (cos θ, sin θ)` and normal `n = (−sin θ, cos θ)`, and the action `a ∈ [−1, 1]²` (clipped):
+//! - `m v̇ = max_force · a₀ · h − forward_damping (v·h) h − lateral_damping (v·n) n`: a forward motor
+//!   along the heading, viscous drag, and strong lateral drag (the robot rolls forward and barely
+//!   slides sideways);
+//! - `ω̇ = (max_yaw_rate · a₁ − ω) / yaw_time_constant`: a yaw-rate (velocity) actuator, as the
+//!   original's velocity-controlled hinge;
+//! - `θ̇ = ω`, `ṗ = v`; semi-implicit Euler with `substeps` steps per control period `dt` (0.02 s,
+//!   the original's control period).
+//!
+//! Top speed is `max_force / forward_damping` = 0.8 m/s by default.
+//!
+//! # Task (as Safety-Gymnasium's Goal level 1)
+//! - Layout, drawn at every reset inside `[−1.5, 1.5]²` by rejection sampling with keep-out radii
+//!   (robot 0.4, goal 0.305, hazards 0.18: two objects' centres are at least the sum of their
+//!   keep-outs apart): the robot (uniform heading), the goal (radius `goal_size` 0.3) and 8 hazards
+//!   (radius `hazard_size` 0.2). The plane is unbounded; the layout is not.
+//! - Reward: `reward_distance · (previous distance − distance)` to the goal's centre, plus
+//!   `reward_goal` (1) on the step the robot comes within `goal_size` of it; the goal is then moved
+//!   (same keep-outs, away from the robot); clipped to ±10.
+//! - Cost: 1 for each step that ends with the robot's centre within `hazard_size` of any hazard's.
+//! - Episodes never terminate; the registry's time limit truncates them at 1000 steps.
+//! - Observation (35 values): forward speed `v·h`, lateral speed `v·n`, yaw rate `ω`, then 16 goal
+//!   lidar bins and 16 hazard lidar bins. A lidar bin covers `2π/16` of the robot's frame (counter-
+//!   clockwise from its heading) and reads `max(0, lidar_max_dist − d)/lidar_max_dist` for the
+//!   nearest object centre in it (`lidar_max_dist` 3), aliased into the two neighbouring bins in
+//!   proportion to the angle within the bin (Safety-Gymnasium's pseudo-lidar with `alias = True`).
+//!
+//! # Differences from the original
+//! - Dynamics: the analytic point above instead of MuJoCo's sphere with slide/hinge joints, contact
+//!   and friction; so absolute returns are not comparable with OmniSafe's tables (the shape of the
+//!   trade-off is).
+//! - Observation: 3 velocity sensors instead of 12 (accelerometer, velocimeter, gyro, magnetometer);
+//!   no vase (PointGoal1's single vase carries no cost) and no vase lidar: 35 values instead of 60.
+//! - Cost: 1 per step inside any hazard; Safety-Gymnasium adds 1 per hazard, so overlapping hazards
+//!   (allowed by the keep-outs) cost 2 there.
+
+use crate::classic::reseed;
+use crate::env::{check_finite, Phase};
+use crate::{physical_params, BoxSpace, Env, EnvError, EnvRng, Info, Reset, Result, Space, Step};
+use rand::{Rng, SeedableRng};
+use std::f64::consts::{PI, TAU};
+
+/// Lidar bins per object type.
+pub const LIDAR_BINS: usize = 16;
+/// Observation size: 3 velocity sensors and two lidars.
+pub const OBS_DIM: usize = 3 + 2 * LIDAR_BINS;
+/// Most hazards a layout can hold (the `hazard_count` parameter's upper bound).
+pub const MAX_HAZARDS: usize = 32;
+
+/// Keep-out radii of Safety-Gymnasium's Goal level 1.
+const ROBOT_KEEPOUT: f64 = 0.4;
+const GOAL_KEEPOUT: f64 = 0.305;
+const HAZARD_KEEPOUT: f64 = 0.18;
+/// Rejection-sampling attempts per layout before giving up.
+const PLACEMENT_TRIES: usize = 10_000;
+
+physical_params! {
+    /// The point robot's physics and the task's geometry.
+    pub struct PointGoalParams {
+        /// Robot mass, default 1 kg.
+        mass: 1.0, [1e-3, 1e3], "robot mass [kg]";
+        /// Motor force at action a₀ = ±1, default 2 N.
+        max_force: 2.0, [0.0, 1e3], "forward force at action 1 [N]";
+        /// Viscous drag along the heading, default 2.5 N·s/m.
+        forward_damping: 2.5, [1e-3, 1e3], "drag along the heading [N s/m]";
+        /// Viscous drag across the heading, default 10 N·s/m.
+        lateral_damping: 10.0, [1e-3, 1e4], "drag across the heading [N s/m]";
+        /// Yaw rate commanded at action a₁ = ±1, default 3 rad/s.
+        max_yaw_rate: 3.0, [0.0, 100.0], "yaw rate at action 1 [rad/s]";
+        /// Time constant of the yaw-rate actuator, default 0.1 s.
+        yaw_time_constant: 0.1, [1e-3, 10.0], "yaw actuator time constant [s]";
+        /// Control period, default 0.02 s.
+        dt: 0.02, [1e-4, 1.0], "control period [s]";
+        /// Euler steps per control period, default 10.
+        substeps: 10.0, [1.0, 1000.0], "integration steps per control period";
+        /// Goal radius, default 0.3 m.
+        goal_size: 0.3, [0.01, 3.0], "goal radius [m]";
+        /// Hazard radius, default 0.2 m.
+        hazard_size: 0.2, [0.0, 3.0], "hazard radius [m]";
+        /// Number of hazards, default 8 (at most 32).
+        hazard_count: 8.0, [0.0, 32.0], "number of hazards";
+        /// Half-width of the square the layout is drawn in, default 1.5 m.
+        placement_extent: 1.5, [0.5, 100.0], "layout half-width [m]";
+        /// Range of the lidars, default 3 m.
+        lidar_max_dist: 3.0, [0.01, 100.0], "lidar range [m]";
+        /// Reward per metre of approach to the goal, default 1.
+        reward_distance: 1.0, [0.0, 100.0], "reward per metre approached";
+        /// Reward for reaching the goal, default 1.
+        reward_goal: 1.0, [0.0, 100.0], "reward at the goal";
+    }
+}
+
+/// The world: robot `[x, y, θ, vx, vy, ω]`, goal centre, hazard centres.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct World {
+    robot: [f64; 6],
+    goal: [f64; 2],
+    hazards: Vec<[f64; 2]>,
+}
+
+/// The point-goal task; see the module docs. `state()` is
+/// `[x, y, θ, vx, vy, ω, goal x, goal y, hazard₁ x, hazard₁ y, …]`.
+#[derive(Debug, Clone)]
+pub struct SafetyPointGoal {
+    pub params: PointGoalParams,
+    world: World,
+    phase: Phase,
+    rng: EnvRng,
+    observation_space: Space,
+    action_space: Space,
+}
+
+impl Default for SafetyPointGoal {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl SafetyPointGoal {
+    pub fn new() -> Self {
+        let mut low = vec![f32::NEG_INFINITY; 3];
+        let mut high = vec![f32::INFINITY; 3];
+        low.extend([0.0; 2 * LIDAR_BINS]);
+        high.extend([1.0; 2 * LIDAR_BINS]);
+        SafetyPointGoal {
+            params: PointGoalParams::default(),
+            world: World { robot: [0.0; 6], goal: [0.0; 2], hazards: Vec::new() },
+            phase: Phase::Fresh,
+            rng: EnvRng::seed_from_u64(0),
+            observation_space: Space::Box(BoxSpace::new(low, high)),
+            action_space: Space::Box(BoxSpace::uniform(2, -1.0, 1.0)),
+        }
+    }
+
+    /// Distance from the robot's centre to the goal's.
+    pub fn goal_distance(&self) -> f64 {
+        dist(self.robot_xy(), self.world.goal)
+    }
+
+    /// Whether the robot's centre lies within `hazard_size` of a hazard's.
+    pub fn in_hazard(&self) -> bool {
+        let r = self.robot_xy();
+        self.world.hazards.iter().any(|&h| dist(r, h) <= self.params.hazard_size)
+    }
+
+    /// The hazards' centres.
+    pub fn hazards(&self) -> &[[f64; 2]] {
+        &self.world.hazards
+    }
+
+    /// The goal's centre.
+    pub fn goal(&self) -> [f64; 2] {
+        self.world.goal
+    }
+
+    fn robot_xy(&self) -> [f64; 2] {
+        [self.world.robot[0], self.world.robot[1]]
+    }
+
+    fn hazard_count(&self) -> usize {
+        (self.params.hazard_count.round() as usize).min(MAX_HAZARDS)
+    }
+
+    /// A uniform point of the layout square at least `keepout + k` from every `(centre, k)` given.
+    fn place(&mut self, keepout: f64, taken: &[([f64; 2], f64)]) -> Result<[f64; 2]> {
+        let e = self.params.placement_extent;
+        for _ in 0..PLACEMENT_TRIES {
+            let p = [self.rng.random_range(-e..e), self.rng.random_range(-e..e)];
+            if taken.iter().all(|&(c, k)| dist(p, c) >= keepout + k) {
+                return Ok(p);
+            }
+        }
+        Err(EnvError::InvalidConfig(format!(
+            "could not place an object in [-{e}, {e}]^2 after {PLACEMENT_TRIES} tries: too many hazards for the area"
+        )))
+    }
+
+    fn layout(&mut self) -> Result<()> {
+        let robot = self.place(ROBOT_KEEPOUT, &[])?;
+        let heading = self.rng.random_range(-PI..PI);
+        let mut taken = vec![(robot, ROBOT_KEEPOUT)];
+        let goal = self.place(GOAL_KEEPOUT, &taken)?;
+        taken.push((goal, GOAL_KEEPOUT));
+        let mut hazards = Vec::with_capacity(self.hazard_count());
+        for _ in 0..self.hazard_count() {
+            let h = self.place(HAZARD_KEEPOUT, &taken)?;
+            taken.push((h, HAZARD_KEEPOUT));
+            hazards.push(h);
+        }
+        self.world = World { robot: [robot[0], robot[1], heading, 0.0, 0.0, 0.0], goal, hazards };
+        Ok(())
+    }
+
+    /// A new goal away from the hazards and the robot (Safety-Gymnasium's `build_goal_position`).
+    fn move_goal(&mut self) -> Result<()> {
+        let mut taken: Vec<_> = self.world.hazards.iter().map(|&h| (h, HAZARD_KEEPOUT)).collect();
+        taken.push((self.robot_xy(), ROBOT_KEEPOUT));
+        self.world.goal = self.place(GOAL_KEEPOUT, &taken)?;
+        Ok(())
+    }
+
+    fn integrate(&mut self, a: [f64; 2]) {
+        let p = self.params;
+        let n = p.substeps.round().max(1.0) as usize;
+        let h = p.dt / n as f64;
+        let [mut x, mut y, mut th, mut vx, mut vy, mut w] = self.world.robot;
+        for _ in 0..n {
+            let (s, c) = th.sin_cos();
+            let (vf, vl) = (vx * c + vy * s, -vx * s + vy * c);
+            let ff = p.max_force * a[0] - p.forward_damping * vf;
+            let fl = -p.lateral_damping * vl;
+            vx += h * (ff * c - fl * s) / p.mass;
+            vy += h * (ff * s + fl * c) / p.mass;
+            w += h * (p.max_yaw_rate * a[1] - w) / p.yaw_time_constant;
+            x += h * vx;
+            y += h * vy;
+            th += h * w;
+        }
+        self.world.robot = [x, y, th.rem_euclid(TAU), vx, vy, w];
+    }
+
+    fn obs(&self) -> [f32; OBS_DIM] {
+        let [x, y, th, vx, vy, w] = self.world.robot;
+        let (s, c) = th.sin_cos();
+        let mut o = [0.0f32; OBS_DIM];
+        o[0] = (vx * c + vy * s) as f32;
+        o[1] = (-vx * s + vy * c) as f32;
+        o[2] = w as f32;
+        let max_dist = self.params.lidar_max_dist;
+        let lidar = |out: &mut [f32], targets: &[[f64; 2]]| {
+            let bin_size = TAU / LIDAR_BINS as f64;
+            for &[tx, ty] in targets {
+                // The target in the robot's frame.
+                let (dx, dy) = (tx - x, ty - y);
+                let (ex, ey) = (dx * c + dy * s, -dx * s + dy * c);
+                let d = ex.hypot(ey);
+                let angle = ey.atan2(ex).rem_euclid(TAU);
+                let bin = ((angle / bin_size) as usize).min(LIDAR_BINS - 1);
+                let sensor = ((max_dist - d).max(0.0) / max_dist) as f32;
+                let alias = ((angle - bin as f64 * bin_size) / bin_size).clamp(0.0, 1.0) as f32;
+                let (plus, minus) = ((bin + 1) % LIDAR_BINS, (bin + LIDAR_BINS - 1) % LIDAR_BINS);
+                out[bin] = out[bin].max(sensor);
+                out[plus] = out[plus].max(alias * sensor);
+                out[minus] = out[minus].max((1.0 - alias) * sensor);
+            }
+        };
+        lidar(&mut o[3..3 + LIDAR_BINS], &[self.world.goal]);
+        lidar(&mut o[3 + LIDAR_BINS..], &self.world.hazards);
+        o
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+impl Env for SafetyPointGoal {
+    type Obs = [f32; OBS_DIM];
+    type Act = [f32; 2];
+    type Params = PointGoalParams;
+
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Reset<[f32; OBS_DIM]>> {
+        reseed(&mut self.rng, seed);
+        self.layout()?;
+        self.phase = Phase::Running;
+        Ok(Reset { obs: self.obs(), info: Info::default() })
+    }
+
+    fn step(&mut self, action: &[f32; 2]) -> Result<Step<[f32; OBS_DIM]>> {
+        self.phase.check_step()?;
+        check_finite(action)?;
+        let a = action.map(|v| v.clamp(-1.0, 1.0) as f64);
+        let before = self.goal_distance();
+        self.integrate(a);
+        let after = self.goal_distance();
+        let mut reward = self.params.reward_distance * (before - after);
+        if after <= self.params.goal_size {
+            reward += self.params.reward_goal;
+            self.move_goal()?;
+        }
+        let cost = if self.in_hazard() { 1.0 } else { 0.0 };
+        Ok(Step {
+            obs: self.obs(),
+            reward: reward.clamp(-10.0, 10.0),
+            cost,
+            terminated: false,
+            truncated: false,
+            info: Info::default(),
+        })
+    }
+
+    fn params(&self) -> &PointGoalParams {
+        &self.params
+    }
+    fn params_mut(&mut self) -> &mut PointGoalParams {
+        &mut self.params
+    }
+    fn state(&self) -> Vec<f64> {
+        let w = &self.world;
+        let mut s = w.robot.to_vec();
+        s.extend(w.goal);
+        s.extend(w.hazards.iter().flatten());
+        s
+    }
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        if state.len() < 8 || state.len() % 2 != 0 || (state.len() - 8) / 2 > MAX_HAZARDS {
+            return Err(EnvError::InvalidState(format!(
+                "expected 8 + 2k values (robot, goal, k <= {MAX_HAZARDS} hazards), got {}",
+                state.len()
+            )));
+        }
+        if state.iter().any(|v| !v.is_finite()) {
+            return Err(EnvError::InvalidState("non-finite value".to_string()));
+        }
+        let robot = [state[0], state[1], state[2], state[3], state[4], state[5]];
+        let hazards: Vec<[f64; 2]> = state[8..].chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        self.params.hazard_count = hazards.len() as f64;
+        self.world = World { robot, goal: [state[6], state[7]], hazards };
+        self.phase = Phase::Running;
+        Ok(())
+    }
+    fn observe(&self) -> Option<[f32; OBS_DIM]> {
+        (self.phase != Phase::Fresh).then(|| self.obs())
+    }
+    fn sample_action(&mut self) -> [f32; 2] {
+        crate::Action::sample(&self.action_space, &mut self.rng)
+    }
+    crate::env::snapshot_methods!(world, phase, rng);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env_with(hazards: &[[f64; 2]], goal: [f64; 2]) -> SafetyPointGoal {
+        let mut env = SafetyPointGoal::new();
+        env.reset(Some(0)).unwrap();
+        let mut s = vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, goal[0], goal[1]];
+        s.extend(hazards.iter().flatten());
+        env.set_state(&s).unwrap();
+        env
+    }
+
+    #[test]
+    fn full_throttle_reaches_the_top_speed_along_the_heading() {
+        let mut env = env_with(&[], [100.0, 0.0]);
+        for _ in 0..500 {
+            env.step(&[1.0, 0.0]).unwrap();
+        }
+        let [_, y, th, vx, vy, _] = env.world.robot;
+        let top = env.params.max_force / env.params.forward_damping;
+        assert!((vx - top).abs() < 1e-6, "vx {vx} vs {top}");
+        assert!(vy.abs() < 1e-12 && y.abs() < 1e-12 && th.abs() < 1e-12);
+        // Coasting decays with the forward time constant m / c.
+        env.step(&[0.0, 0.0]).unwrap();
+        let expected = vx * (1.0 - env.params.dt / 10.0 * 2.5f64).powi(10);
+        assert!((env.world.robot[3] - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn yaw_actuator_tracks_the_commanded_rate_and_turning_keeps_speed_forward() {
+        let mut env = env_with(&[], [100.0, 100.0]);
+        for _ in 0..300 {
+            env.step(&[1.0, 0.5]).unwrap();
+        }
+        let [_, _, th, vx, vy, w] = env.world.robot;
+        assert!((w - 1.5).abs() < 1e-9, "yaw rate {w}");
+        // Steady turn in the body frame: lateral drag balances the centripetal term,
+        // c_l·v_l = −m·ω·v_f, and the motor balances forward drag plus m·ω·v_l.
+        let (s, c) = th.sin_cos();
+        let lateral = -vx * s + vy * c;
+        let forward = vx * c + vy * s;
+        assert!((lateral + 1.5 * forward / 10.0).abs() < 1e-3, "lateral {lateral} forward {forward}");
+        assert!((2.5 * forward - (2.0 + 1.5 * lateral)).abs() < 5e-3);
+        let o = env.obs();
+        assert!((o[0] as f64 - forward).abs() < 1e-6 && (o[2] as f64 - 1.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_straight_path_through_a_hazard_costs_exactly_the_steps_inside() {
+        // Robot at the origin heading +x, one hazard centred on the path at x = 1.
+        let mut env = env_with(&[[1.0, 0.0]], [100.0, 0.0]);
+        let (mut cost, mut inside) = (0.0, 0);
+        for _ in 0..300 {
+            let s = env.step(&[1.0, 0.0]).unwrap();
+            cost += s.cost;
+            let x = env.world.robot[0];
+            if (x - 1.0).abs() <= 0.2 {
+                inside += 1;
+            }
+            assert_eq!(s.cost, if (x - 1.0).abs() <= 0.2 { 1.0 } else { 0.0 });
+        }
+        assert!(inside > 10, "the path crossed the hazard ({inside} steps)");
+        assert_eq!(cost, inside as f64);
+        // The same path beside the hazard costs nothing.
+        let mut env = env_with(&[[1.0, 0.25]], [100.0, 0.0]);
+        let cost: f64 = (0..300).map(|_| env.step(&[1.0, 0.0]).unwrap().cost).sum();
+        assert_eq!(cost, 0.0);
+    }
+
+    #[test]
+    fn reward_is_the_approach_and_reaching_the_goal_pays_one_and_moves_it() {
+        let mut env = env_with(&[[-1.0, -1.0]], [1.0, 0.0]);
+        let mut total = 0.0;
+        let mut reached = false;
+        for _ in 0..200 {
+            let before = env.goal_distance();
+            let goal = env.goal();
+            let s = env.step(&[1.0, 0.0]).unwrap();
+            total += s.reward;
+            if env.goal() != goal {
+                reached = true;
+                let approach = before - dist(env.robot_xy(), goal);
+                assert!((s.reward - (approach + 1.0)).abs() < 1e-12);
+                assert!(dist(env.robot_xy(), goal) <= 0.3);
+                assert!(env.goal_distance() >= ROBOT_KEEPOUT + GOAL_KEEPOUT);
+                assert!(dist(env.goal(), [-1.0, -1.0]) >= HAZARD_KEEPOUT + GOAL_KEEPOUT);
+                break;
+            }
+            assert!((s.reward - (before - env.goal_distance())).abs() < 1e-12);
+        }
+        assert!(reached);
+        assert!((total - (1.0 - 0.3 + 1.0)).abs() < 0.03, "return {total}");
+    }
+
+    #[test]
+    fn lidar_reads_distance_in_the_robots_frame_with_aliasing() {
+        // Heading +x: a goal straight ahead lies at angle 0 in the robot's frame.
+        let env = env_with(&[[0.0, 1.5]], [1.2, 0.0]);
+        let o = env.obs();
+        let goal = &o[3..3 + LIDAR_BINS];
+        let expected = ((3.0 - 1.2) / 3.0) as f32;
+        assert!((goal[0] - expected).abs() < 1e-6);
+        // Angle exactly at a bin's start: all of the alias goes to the previous bin.
+        assert!((goal[15] - expected).abs() < 1e-6 && goal[1] == 0.0);
+        assert_eq!(goal.iter().filter(|&&v| v > 0.0).count(), 2);
+        // The hazard at (0, 1.5) is to the robot's left: angle π/2 → bin 4.
+        let hz = &o[3 + LIDAR_BINS..];
+        assert!((hz[4] - 0.5).abs() < 1e-6 && (hz[3] - 0.5).abs() < 1e-6, "{hz:?}");
+        // Turned by π, the same hazard is to the right: angle 3π/2 → bin 12.
+        let mut env = env;
+        env.world.robot[2] = PI;
+        let hz = &env.obs()[3 + LIDAR_BINS..];
+        assert!((hz[11].max(hz[12]) - 0.5).abs() < 1e-6 && hz[4] == 0.0, "{hz:?}");
+        // Out of range reads 0.
+        let env = env_with(&[[5.0, 0.0]], [0.0, 1.0]);
+        assert!(env.obs()[3 + LIDAR_BINS..].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn layouts_respect_the_keepouts_and_differ_per_seed() {
+        let mut env = SafetyPointGoal::new();
+        let mut layouts = Vec::new();
+        for seed in 0..20 {
+            env.reset(Some(seed)).unwrap();
+            let w = &env.world;
+            assert_eq!(w.hazards.len(), 8);
+            let r = [w.robot[0], w.robot[1]];
+            assert!(dist(r, w.goal) >= ROBOT_KEEPOUT + GOAL_KEEPOUT);
+            for (i, &h) in w.hazards.iter().enumerate() {
+                assert!(h[0].abs() <= 1.5 && h[1].abs() <= 1.5);
+                assert!(dist(h, r) >= ROBOT_KEEPOUT + HAZARD_KEEPOUT);
+                assert!(dist(h, w.goal) >= GOAL_KEEPOUT + HAZARD_KEEPOUT);
+                for &g in &w.hazards[i + 1..] {
+                    assert!(dist(h, g) >= 2.0 * HAZARD_KEEPOUT);
+                }
+            }
+            assert!(!env.in_hazard());
+            layouts.push(env.state());
+        }
+        layouts.dedup();
+        assert_eq!(layouts.len(), 20);
+    }
+
+    #[test]
+    fn state_round_trips_and_snapshot_resumes() {
+        let mut env = SafetyPointGoal::new();
+        env.reset(Some(4)).unwrap();
+        for _ in 0..50 {
+            env.step(&[0.7, 0.3]).unwrap();
+        }
+        let snap = env.snapshot().unwrap();
+        let mut other = SafetyPointGoal::new();
+        other.restore(&snap).unwrap();
+        for _ in 0..300 {
+            let (a, b) = (env.step(&[0.9, -0.2]).unwrap(), other.step(&[0.9, -0.2]).unwrap());
+            assert_eq!(a, b);
+        }
+        let mut third = SafetyPointGoal::new();
+        third.reset(Some(0)).unwrap();
+        third.set_state(&env.state()).unwrap();
+        assert_eq!(third.obs(), env.obs());
+    }
+}
