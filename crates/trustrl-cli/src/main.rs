@@ -48,6 +48,9 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Plot learning curves of runs (mean and min–max across seeds) into a PNG.
     Plot(cmd::plot::Args),
+    /// Train configs over several seeds in parallel and tabulate return, cost, training cost and
+    /// cost overshoot (constrained-RL studies); writes study.md, study.json and study.png.
+    Study(cmd::study::Args),
     /// Export a run's policy (policy.json + policy.safetensors, format trustrl-policy/1).
     Export(cmd::export::Args),
     /// Benchmarks.
@@ -85,6 +88,7 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd::train::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Plot(a) => cmd::plot::run(a),
+        Command::Study(a) => cmd::study::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     };

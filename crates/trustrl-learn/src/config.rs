@@ -5,7 +5,8 @@ use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
 /// The algorithms `trustrl train` runs (`algo = "ppo"`, `"a2c"`, `"reinforce"`, `"dqn"`, `"q_learning"`,
-/// `"sarsa"`, `"expected_sarsa"`, `"sac"`, `"td3"`, `"ddpg"`).
+/// `"sarsa"`, `"expected_sarsa"`, `"sac"`, `"td3"`, `"ddpg"`, and the constrained `"ppo_lag"`,
+/// `"ppo_pid_lag"`, `"rcpo"`, `"sac_lag"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
@@ -21,6 +22,24 @@ pub enum Algo {
     Sac,
     Td3,
     Ddpg,
+    /// PPO with a cost critic and a Lagrange multiplier (`[ppo]` and `[lagrange]`).
+    #[serde(rename = "ppo_lag")]
+    PpoLag,
+    /// PPO with a cost critic and the PID Lagrangian (`[ppo]` and `[pid]`).
+    #[serde(rename = "ppo_pid_lag")]
+    PpoPidLag,
+    /// PPO on the penalized reward `r − λc` (`[ppo]` and `[lagrange]`).
+    Rcpo,
+    /// SAC with a cost critic and a Lagrange multiplier (`[sac]` and `[lagrange]`).
+    #[serde(rename = "sac_lag")]
+    SacLag,
+}
+
+impl Algo {
+    /// Whether the algorithm learns under a cost constraint.
+    pub fn constrained(self) -> bool {
+        matches!(self, Algo::PpoLag | Algo::PpoPidLag | Algo::Rcpo | Algo::SacLag)
+    }
 }
 
 fn default_eval_episodes() -> usize {
@@ -85,6 +104,13 @@ pub struct TrainConfig {
     /// Tabular hyperparameters (when `algo` is `q_learning`, `sarsa` or `expected_sarsa`).
     #[serde(default)]
     pub tabular: crate::tabular::TabularConfig,
+    /// The Lagrange multiplier and cost limit (when `algo` is `ppo_lag`, `rcpo` or `sac_lag`);
+    /// defaults OmniSafe's: Adam, lr 0.035, λ₀ 0.001, cost limit 25.
+    #[serde(default)]
+    pub lagrange: crate::lagrange::LagrangeConfig,
+    /// The PID Lagrangian and cost limit (when `algo = "ppo_pid_lag"`); defaults Stooke et al.'s.
+    #[serde(default)]
+    pub pid: crate::lagrange::PidConfig,
 }
 
 impl TrainConfig {
@@ -121,6 +147,11 @@ impl TrainConfig {
         trustrl_env::spec(&self.env)?;
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
+            Algo::PpoLag | Algo::Rcpo => self.ppo.validate().and(self.lagrange.validate()),
+            Algo::PpoPidLag => {
+                self.ppo.validate().and(crate::lagrange::PidLagrangian::new(self.pid.clone()).map(|_| ()))
+            }
+            Algo::SacLag => self.sac.validate().and(self.lagrange.validate()),
             Algo::A2c => self.a2c.to_on_policy().validate(),
             Algo::Reinforce => self.reinforce.validate(),
             Algo::Dqn => self.dqn.validate(),

@@ -355,7 +355,7 @@ impl<'a> DqnRun<'a> {
             };
             let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.next)?;
             self.ep_ret += tr.reward;
-            self.buf.push(&self.obs, &[a as f32], tr.reward as f32, &self.next, tr.terminated);
+            self.buf.push(&self.obs, &[a as f32], tr.reward as f32, tr.cost as f32, &self.next, tr.terminated);
             if tr.terminated || tr.truncated {
                 self.finished_returns.push(self.ep_ret);
                 self.ep_ret = 0.0;

@@ -209,6 +209,35 @@ impl PidLagrangian {
     }
 }
 
+/// Either multiplier, for learners that take their pick from the config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Multiplier {
+    Lagrange(Lagrange),
+    Pid(PidLagrangian),
+}
+
+impl Multiplier {
+    pub fn lambda(&self) -> f64 {
+        match self {
+            Multiplier::Lagrange(l) => l.lambda(),
+            Multiplier::Pid(p) => p.lambda(),
+        }
+    }
+    /// Feeds the mean episode cost `j_c`; returns the new λ.
+    pub fn update(&mut self, j_c: f64) -> Result<f64, LearnError> {
+        match self {
+            Multiplier::Lagrange(l) => l.update(j_c),
+            Multiplier::Pid(p) => p.update(j_c),
+        }
+    }
+    pub fn cost_limit(&self) -> f64 {
+        match self {
+            Multiplier::Lagrange(l) => l.cfg.cost_limit,
+            Multiplier::Pid(p) => p.cfg.cost_limit,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

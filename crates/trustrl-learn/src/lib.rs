@@ -39,6 +39,7 @@ pub mod reinforce;
 pub mod replay;
 pub mod run;
 pub mod sac;
+pub mod study;
 pub mod tabular;
 pub mod td3;
 

@@ -116,6 +116,8 @@ pub struct Collector {
     finished: Vec<(f64, f64)>,
     pub t: u64,
     pub total_timesteps: u64,
+    /// Cost of every step so far (what a robot would have suffered while learning).
+    pub training_cost: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -127,6 +129,8 @@ struct CollectorState {
     finished: Vec<(f64, f64)>,
     t: u64,
     total_timesteps: u64,
+    #[serde(default)]
+    training_cost: f64,
 }
 
 impl Collector {
@@ -149,6 +153,7 @@ impl Collector {
             finished: Vec::new(),
             t: 0,
             total_timesteps,
+            training_cost: 0.0,
         })
     }
     pub fn obs_dim(&self) -> usize {
@@ -181,7 +186,8 @@ impl Collector {
         self.t += 1;
         self.ep_ret += tr.reward;
         self.ep_cost += tr.cost;
-        self.buf.push(&self.obs, unit, tr.reward as f32, &self.next, tr.terminated);
+        self.buf.push(&self.obs, unit, tr.reward as f32, tr.cost as f32, &self.next, tr.terminated);
+        self.training_cost += tr.cost;
         if tr.terminated || tr.truncated {
             self.finished.push((self.ep_ret, self.ep_cost));
             (self.ep_ret, self.ep_cost) = (0.0, 0.0);
@@ -219,6 +225,7 @@ impl Collector {
                 finished: self.finished.clone(),
                 t: self.t,
                 total_timesteps: self.total_timesteps,
+                training_cost: self.training_cost,
             },
         )
     }
@@ -229,8 +236,8 @@ impl Collector {
         }
         self.buf.load(ck, "replay")?;
         self.env.restore(&st.env)?;
-        (self.obs, self.ep_ret, self.ep_cost, self.finished, self.t) =
-            (st.obs, st.ep_ret, st.ep_cost, st.finished, st.t);
+        (self.obs, self.ep_ret, self.ep_cost, self.finished, self.t, self.training_cost) =
+            (st.obs, st.ep_ret, st.ep_cost, st.finished, st.t, st.training_cost);
         Ok(())
     }
 }

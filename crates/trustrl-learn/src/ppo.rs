@@ -6,10 +6,23 @@
 //! learning rate and clip range, separate actor and critic MLPs with orthogonal initialization.
 //!
 //! Truncated episodes are bootstrapped (`r += γ·V(final_obs)`), terminated ones are not.
+//!
+//! # Constrained PPO
+//! [`Ppo::with_cost`] adds a [`CostPart`]: a cost critic `V_c` (trained on cost GAE returns, costs
+//! bootstrapped on truncation like rewards) and a [`Multiplier`] fed the mean cost of the episodes
+//! that ended in each rollout, before the update (OmniSafe's order). λ enters by [`Penalty`]:
+//! - [`Penalty::Advantage`] — PPO-Lag (Ray, Achiam & Amodei 2019; OmniSafe's `PPOLag`) with a
+//!   [`crate::lagrange::Lagrange`] multiplier, PPO-PID-Lag (Stooke et al. 2020) with a
+//!   [`crate::lagrange::PidLagrangian`]: the surrogate uses `(A_r − λ·A_c)/(1 + λ)`, `A_r`
+//!   standardized and `A_c` centred over the whole rollout (OmniSafe's buffer), no per-minibatch
+//!   re-normalization (it would undo the `1/(1 + λ)` scale);
+//! - [`Penalty::Reward`] — RCPO (Tessler, Mankowitz & Mannor 2019): rewards are penalized,
+//!   `r − λ·c`, before GAE; run λ with a small step size so that it moves slowest.
 
 use crate::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
 use crate::distributions::{Categorical, DiagGaussian};
 use crate::gae::gae;
+use crate::lagrange::Multiplier;
 use crate::LearnError;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -103,6 +116,10 @@ pub struct PpoConfig {
     pub normalize_clip: f64,
     /// Initial log-std of the Gaussian head (continuous actions); default 0.
     pub log_std_init: f64,
+    /// Constrained learners (PPO-Lag, PPO-PID-Lag): scale the cost advantages to unit standard
+    /// deviation as well as centring them, so that λ weighs cost against reward in like units;
+    /// default false (OmniSafe centres `A_c` only).
+    pub standardize_cost_advantage: bool,
 }
 
 impl Default for PpoConfig {
@@ -132,6 +149,7 @@ impl Default for PpoConfig {
             normalize_reward: false,
             normalize_clip: 10.0,
             log_std_init: 0.0,
+            standardize_cost_advantage: false,
         }
     }
 }
@@ -251,6 +269,7 @@ impl A2cConfig {
             normalize_reward: false,
             normalize_clip: 10.0,
             log_std_init: 0.0,
+            standardize_cost_advantage: false,
         }
     }
 }
@@ -276,6 +295,31 @@ pub struct PpoStats {
     pub episode_return: f64,
     pub episode_cost: f64,
     pub episodes: usize,
+    /// Cost paid by every training step so far (what a robot would have suffered).
+    pub cumulative_cost: f64,
+    /// The multiplier after this iteration's update (NaN without a [`CostPart`]).
+    pub lambda: f64,
+    /// Mean squared error of the cost critic (NaN without a [`CostPart`]).
+    pub cost_value_loss: f64,
+}
+
+/// How a constrained on-policy learner applies λ; see the module docs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Penalty {
+    /// PPO-Lag / PPO-PID-Lag: the advantage `(A_r − λ·A_c)/(1 + λ)`.
+    Advantage,
+    /// RCPO: the reward `r − λ·c`.
+    Reward,
+}
+
+/// The constrained part of an on-policy learner: a cost critic with its optimizer, and the
+/// multiplier that prices cost against reward.
+pub struct CostPart {
+    pub critic: Mlp<f32>,
+    opt: Optimizer<f32>,
+    pub multiplier: Multiplier,
+    pub penalty: Penalty,
+    ws: Workspace<f32>,
 }
 
 /// A PPO agent: actor (logits, or the Gaussian mean) and critic (value) MLPs with their optimizers.
@@ -293,6 +337,8 @@ pub struct Ppo {
     rng: rand_pcg::Pcg64Mcg,
     /// Observation statistics when `normalize_obs` (they belong to the policy: export them).
     pub obs_norm: Option<ObsNormStats>,
+    /// Cost critic and multiplier of a constrained learner (`None`: plain PPO).
+    pub cost: Option<CostPart>,
 }
 
 /// The state-independent log-std of a continuous PPO policy, its optimizer, and the action bounds
@@ -345,18 +391,7 @@ impl Ppo {
         // SB3's gains: policy head 0.01, value head 1.
         let actor = mlp(&sizes(n_actions), 0.01, &mut rng);
         let critic = mlp(&sizes(1), 1.0, &mut rng);
-        let opt = |n: usize| match cfg.optimizer {
-            OptimizerKind::Adam => {
-                let mut o = Adam::new(n, cfg.learning_rate);
-                o.eps = cfg.adam_eps;
-                Optimizer::Adam(o)
-            }
-            OptimizerKind::Rmsprop => {
-                let mut o = RmsProp::new(n, cfg.learning_rate);
-                (o.alpha, o.eps) = (cfg.rmsprop_alpha, cfg.adam_eps);
-                Optimizer::RmsProp(o)
-            }
-        };
+        let opt = |n: usize| optimizer(&cfg, n);
         let (opt_actor, opt_critic) = (opt(actor.num_params()), opt(critic.num_params()));
         let gaussian = bounds.map(|(low, high)| GaussianHead {
             log_std: vec![cfg.log_std_init as f32; n_actions],
@@ -369,9 +404,38 @@ impl Ppo {
             epsilon: 1e-8,
             clip: Some(cfg.normalize_clip),
         });
-        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, gaussian, rng, obs_norm })
+        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, gaussian, rng, obs_norm, cost: None })
     }
 
+    /// Makes this a constrained learner: adds a cost critic (initialized from its own stream of
+    /// `seed`, so the policy and value networks are those of the unconstrained agent) and `multiplier`.
+    pub fn with_cost(mut self, multiplier: Multiplier, penalty: Penalty, seed: u64) -> Self {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC0_57C0_57);
+        let sizes = [vec![self.obs_dim], self.cfg.hidden.clone(), vec![1]].concat();
+        let critic = mlp(&sizes, 1.0, &mut rng);
+        let opt = optimizer(&self.cfg, critic.num_params());
+        let ws = critic.workspace(self.cfg.n_envs.max(self.cfg.batch_size));
+        self.cost = Some(CostPart { critic, opt, multiplier, penalty, ws });
+        self
+    }
+}
+
+fn optimizer(cfg: &PpoConfig, n: usize) -> Optimizer<f32> {
+    match cfg.optimizer {
+        OptimizerKind::Adam => {
+            let mut o = Adam::new(n, cfg.learning_rate);
+            o.eps = cfg.adam_eps;
+            Optimizer::Adam(o)
+        }
+        OptimizerKind::Rmsprop => {
+            let mut o = RmsProp::new(n, cfg.learning_rate);
+            (o.alpha, o.eps) = (cfg.rmsprop_alpha, cfg.adam_eps);
+            Optimizer::RmsProp(o)
+        }
+    }
+}
+
+impl Ppo {
     /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
     pub fn learn(
         &mut self,
@@ -397,6 +461,11 @@ impl Ppo {
             ck.put_f32("log_std", &g.log_std);
             put_optimizer(ck, "opt_log_std", &g.opt);
         }
+        if let Some(cp) = &self.cost {
+            ck.put_f32("cost_critic", &cp.critic.params);
+            put_optimizer(ck, "opt_cost_critic", &cp.opt);
+            ck.put_json("ppo_multiplier", &cp.multiplier)?;
+        }
         ck.put_json("ppo", &(&self.rng, &self.obs_norm))
     }
 
@@ -410,6 +479,11 @@ impl Ppo {
             ck.load_f32("log_std", &mut g.log_std)?;
             load_optimizer(ck, "opt_log_std", &mut g.opt)?;
         }
+        if let Some(cp) = &mut self.cost {
+            ck.load_f32("cost_critic", &mut cp.critic.params)?;
+            load_optimizer(ck, "opt_cost_critic", &mut cp.opt)?;
+            cp.multiplier = ck.json("ppo_multiplier")?;
+        }
         (self.rng, self.obs_norm) = ck.json("ppo")?;
         Ok(())
     }
@@ -422,6 +496,7 @@ impl Ppo {
         values_old: &[f32],
         adv: &[f32],
         ret: &[f32],
+        cost_ret: &[f32],
         clip: f32,
         ws_a: &mut Workspace<f32>,
         ws_c: &mut Workspace<f32>,
@@ -438,6 +513,11 @@ impl Ppo {
         let mut dv = vec![0.0f32; b];
         let mut g_actor = vec![0.0f32; self.actor.num_params()];
         let mut g_critic = vec![0.0f32; self.critic.num_params()];
+        let mut g_cost = vec![0.0f32; self.cost.as_ref().map_or(0, |cp| cp.critic.num_params())];
+        // A constrained learner's advantages arrive combined and scaled; re-normalizing them per
+        // minibatch would undo the 1/(1 + λ).
+        let minibatch_norm =
+            c.normalize_advantage && !matches!(&self.cost, Some(cp) if cp.penalty == Penalty::Advantage);
         let mut lp = vec![0.0f32; na];
         let mut s = PpoStats::default();
         let mut count = 0.0;
@@ -449,7 +529,7 @@ impl Ppo {
                     mb_obs[j * d..(j + 1) * d].copy_from_slice(&obs[k * d..(k + 1) * d]);
                     mb_adv[j] = adv[k];
                 }
-                if c.normalize_advantage && bs > 1 {
+                if minibatch_norm && bs > 1 {
                     let mean = mb_adv[..bs].iter().sum::<f32>() / bs as f32;
                     let var = mb_adv[..bs].iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (bs - 1) as f32;
                     let std = var.sqrt() + 1e-8;
@@ -525,6 +605,21 @@ impl Ppo {
                 if let Some(g) = &mut self.gaussian {
                     g.opt.step(&mut g.log_std, &g_log_std);
                 }
+                // Cost critic: MSE to the cost returns, its own optimizer and gradient clip.
+                if let Some(cp) = &mut self.cost {
+                    let vc = cp.critic.forward(&mut cp.ws, &mb_obs[..bs * d])?;
+                    let mut closs = 0.0f64;
+                    for (j, &k) in chunk.iter().enumerate() {
+                        let e = vc[j] - cost_ret[k];
+                        closs += (e as f64).powi(2);
+                        dv[j] = 2.0 * e / bs as f32;
+                    }
+                    cp.critic.backward(&mut cp.ws, &dv[..bs], Some(&mut g_cost), None)?;
+                    trustrl_nn::clip_grad_norm(&mut g_cost, c.max_grad_norm);
+                    cp.opt.step(&mut cp.critic.params, &g_cost);
+                    s.cost_value_loss += closs / bs as f64;
+                    s.update_flops += cp.critic.train_flops(bs);
+                }
                 s.gradient_steps += 1;
                 s.update_flops += self.actor.train_flops(bs) + self.critic.train_flops(bs);
                 let bsf = bs as f64;
@@ -547,6 +642,7 @@ impl Ppo {
         s.entropy /= n;
         s.approx_kl /= n;
         s.clip_frac /= n;
+        s.cost_value_loss = if self.cost.is_some() { s.cost_value_loss / n } else { f64::NAN };
         Ok(s)
     }
 
@@ -577,6 +673,8 @@ pub struct PpoRun<'a> {
     disc_ret: Vec<f64>,
     ep_ret: Vec<f64>,
     ep_cost: Vec<f64>,
+    /// Cost of every training step so far.
+    training_cost: f64,
     total_timesteps: u64,
     iterations: u64,
     timesteps: u64,
@@ -598,6 +696,12 @@ struct RolloutBuffers {
     dones: Vec<bool>,
     adv: Vec<f32>,
     ret: Vec<f32>,
+    /// Costs (bootstrapped on truncation), cost values, cost advantages and returns; empty
+    /// without a cost part.
+    costs: Vec<f32>,
+    cost_values: Vec<f32>,
+    cost_adv: Vec<f32>,
+    cost_ret: Vec<f32>,
     disc_ret_f32: Vec<f32>,
     lp: Vec<f32>,
     ws_a: Workspace<f32>,
@@ -613,6 +717,8 @@ struct PpoRunState {
     disc_ret: Vec<f64>,
     ep_ret: Vec<f64>,
     ep_cost: Vec<f64>,
+    #[serde(default)]
+    training_cost: f64,
     total_timesteps: u64,
     timesteps: u64,
     iteration: u64,
@@ -640,6 +746,7 @@ impl<'a> PpoRun<'a> {
             cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
         }
         let m = n * c.n_steps;
+        let mc = if agent.cost.is_some() { m } else { 0 };
         let buf = RolloutBuffers {
             obs: vec![0.0; m * d],
             actions: vec![0.0; m * if agent.gaussian.is_some() { agent.n_actions } else { 1 }],
@@ -651,6 +758,10 @@ impl<'a> PpoRun<'a> {
             dones: vec![false; m],
             adv: vec![0.0; m],
             ret: vec![0.0; m],
+            costs: vec![0.0; mc],
+            cost_values: vec![0.0; mc],
+            cost_adv: vec![0.0; mc],
+            cost_ret: vec![0.0; mc],
             disc_ret_f32: vec![0.0; n],
             lp: vec![0.0; agent.n_actions],
             ws_a: agent.actor.workspace(n.max(c.batch_size)),
@@ -664,6 +775,7 @@ impl<'a> PpoRun<'a> {
             disc_ret: vec![0.0; n],
             ep_ret: vec![0.0; n],
             ep_cost: vec![0.0; n],
+            training_cost: 0.0,
             total_timesteps,
             iterations: (total_timesteps / m as u64).max(1),
             timesteps: 0,
@@ -680,6 +792,10 @@ impl<'a> PpoRun<'a> {
     pub fn timesteps(&self) -> u64 {
         self.timesteps
     }
+    /// Cost paid by every training step so far.
+    pub fn training_cost(&self) -> f64 {
+        self.training_cost
+    }
 
     /// Writes the run (agent included) into `ck`.
     pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
@@ -693,6 +809,7 @@ impl<'a> PpoRun<'a> {
                 disc_ret: self.disc_ret.clone(),
                 ep_ret: self.ep_ret.clone(),
                 ep_cost: self.ep_cost.clone(),
+                training_cost: self.training_cost,
                 total_timesteps: self.total_timesteps,
                 timesteps: self.timesteps,
                 iteration: self.iteration,
@@ -716,7 +833,7 @@ impl<'a> PpoRun<'a> {
         self.venv.restore(&s.venv)?;
         (self.cur, self.ret_rms, self.disc_ret, self.ep_ret, self.ep_cost) =
             (s.cur, s.ret_rms, s.disc_ret, s.ep_ret, s.ep_cost);
-        (self.timesteps, self.iteration) = (s.timesteps, s.iteration);
+        (self.timesteps, self.iteration, self.training_cost) = (s.timesteps, s.iteration, s.training_cost);
         Ok(())
     }
 
@@ -731,6 +848,11 @@ impl<'a> PpoRun<'a> {
         self.iteration += 1;
         // ---- rollout ----
         let mut finished: Vec<(f64, f64)> = Vec::new();
+        // RCPO prices each step's cost into its reward with the λ of this rollout.
+        let reward_penalty = match &agent.cost {
+            Some(cp) if cp.penalty == Penalty::Reward => cp.multiplier.lambda(),
+            _ => 0.0,
+        };
         for t in 0..t_max {
             let rows = &mut b.obs[t * n * d..(t + 1) * n * d];
             rows.copy_from_slice(&self.cur);
@@ -758,6 +880,10 @@ impl<'a> PpoRun<'a> {
             }
             let v = agent.critic.forward(&mut b.ws_c, rows)?;
             b.values[t * n..(t + 1) * n].copy_from_slice(v);
+            if let Some(cp) = &mut agent.cost {
+                let vc = cp.critic.forward(&mut cp.ws, rows)?;
+                b.cost_values[t * n..(t + 1) * n].copy_from_slice(vc);
+            }
             match agent.gaussian {
                 None => venv.step(VecActions::Discrete(&b.step_disc))?,
                 Some(_) => venv.step(VecActions::Continuous(&b.step_cont))?,
@@ -767,9 +893,10 @@ impl<'a> PpoRun<'a> {
                 st.rms.update_batch(&self.cur);
                 self.cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
             }
+            let reward = |i: usize| venv.rewards()[i] - reward_penalty * venv.costs()[i];
             if c.normalize_reward {
-                for ((g, g32), &r) in self.disc_ret.iter_mut().zip(&mut b.disc_ret_f32).zip(venv.rewards()) {
-                    *g = *g * c.gamma + r;
+                for (i, (g, g32)) in self.disc_ret.iter_mut().zip(&mut b.disc_ret_f32).enumerate() {
+                    *g = *g * c.gamma + reward(i);
                     *g32 = *g as f32;
                 }
                 self.ret_rms.update_batch(&b.disc_ret_f32);
@@ -778,13 +905,17 @@ impl<'a> PpoRun<'a> {
             for i in 0..n {
                 let k = t * n + i;
                 b.rewards[k] = if c.normalize_reward {
-                    (venv.rewards()[i] * reward_scale).clamp(-c.normalize_clip, c.normalize_clip) as f32
+                    (reward(i) * reward_scale).clamp(-c.normalize_clip, c.normalize_clip) as f32
                 } else {
-                    venv.rewards()[i] as f32
+                    reward(i) as f32
                 };
                 b.dones[k] = venv.terminated()[i] || venv.truncated()[i];
                 self.ep_ret[i] += venv.rewards()[i];
                 self.ep_cost[i] += venv.costs()[i];
+                self.training_cost += venv.costs()[i];
+                if agent.cost.is_some() {
+                    b.costs[k] = venv.costs()[i] as f32;
+                }
                 if venv.truncated()[i] && !venv.terminated()[i] {
                     if let Some(fo) = venv.final_obs(i) {
                         let mut fo = fo.to_vec();
@@ -793,6 +924,9 @@ impl<'a> PpoRun<'a> {
                         }
                         let v_final = agent.critic.forward(&mut b.ws_c, &fo)?[0];
                         b.rewards[k] += c.gamma as f32 * v_final;
+                        if let Some(cp) = &mut agent.cost {
+                            b.costs[k] += c.gamma as f32 * cp.critic.forward(&mut cp.ws, &fo)?[0];
+                        }
                     }
                 }
                 if b.dones[k] {
@@ -806,6 +940,28 @@ impl<'a> PpoRun<'a> {
         self.timesteps += m as u64;
         let last_values = agent.critic.forward(&mut b.ws_c, &self.cur)?.to_vec();
         gae(&b.rewards, &b.values, &b.dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut b.adv, &mut b.ret);
+        let mut lambda = f64::NAN;
+        if let Some(cp) = &mut agent.cost {
+            let last_cost_values = cp.critic.forward(&mut cp.ws, &self.cur)?.to_vec();
+            let (g, l) = (c.gamma as f32, c.gae_lambda as f32);
+            gae(&b.costs, &b.cost_values, &b.dones, &last_cost_values, g, l, &mut b.cost_adv, &mut b.cost_ret);
+            // λ first, from this rollout's finished episodes (none finished: λ stays).
+            if !finished.is_empty() {
+                let j_c = finished.iter().map(|e| e.1).sum::<f64>() / finished.len() as f64;
+                cp.multiplier.update(j_c)?;
+            }
+            lambda = cp.multiplier.lambda();
+            if cp.penalty == Penalty::Advantage {
+                if c.normalize_advantage {
+                    standardize(&mut b.adv, true);
+                    standardize(&mut b.cost_adv, c.standardize_cost_advantage);
+                }
+                let lam = lambda as f32;
+                for (a, &ac) in b.adv.iter_mut().zip(&b.cost_adv) {
+                    *a = (*a - lam * ac) / (1.0 + lam);
+                }
+            }
+        }
 
         // ---- update ----
         let progress_remaining = 1.0 - (self.timesteps - m as u64) as f64 / self.total_timesteps as f64;
@@ -814,8 +970,18 @@ impl<'a> PpoRun<'a> {
         agent.opt_actor.set_lr(lr);
         agent.opt_critic.set_lr(lr);
         let t_update = std::time::Instant::now();
-        let mut stats =
-            agent.update(&b.obs, &b.actions, &b.logp_old, &b.values, &b.adv, &b.ret, clip, &mut b.ws_a, &mut b.ws_c)?;
+        let mut stats = agent.update(
+            &b.obs,
+            &b.actions,
+            &b.logp_old,
+            &b.values,
+            &b.adv,
+            &b.ret,
+            &b.cost_ret,
+            clip,
+            &mut b.ws_a,
+            &mut b.ws_c,
+        )?;
         stats.update_seconds = t_update.elapsed().as_secs_f64();
         stats.timesteps = self.timesteps;
         stats.iteration = self.iteration as usize;
@@ -827,8 +993,19 @@ impl<'a> PpoRun<'a> {
         stats.episode_return =
             if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
         stats.episode_cost = if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
+        stats.cumulative_cost = self.training_cost;
+        stats.lambda = lambda;
         Ok(stats)
     }
+}
+
+/// Subtracts the mean, and with `scale` divides by the standard deviation (+1e-8), in place.
+fn standardize(x: &mut [f32], scale: bool) {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().map(|&v| v as f64).sum::<f64>() / n;
+    let std = (x.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let div = if scale { std + 1e-8 } else { 1.0 };
+    x.iter_mut().for_each(|v| *v = ((*v as f64 - mean) / div) as f32);
 }
 
 /// `1 − Var(returns − values) / Var(returns)`.

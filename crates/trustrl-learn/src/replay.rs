@@ -6,7 +6,7 @@ use crate::checkpoint::{Array, Checkpoint};
 use crate::LearnError;
 use rand::Rng;
 
-/// Transitions `(obs, action, reward, next_obs, terminated)`; actions are `act_dim` floats (a
+/// Transitions `(obs, action, reward, cost, next_obs, terminated)`; actions are `act_dim` floats (a
 /// discrete action is stored as its index).
 #[derive(Debug, Clone)]
 pub struct ReplayBuffer {
@@ -19,6 +19,7 @@ pub struct ReplayBuffer {
     next_obs: Vec<f32>,
     actions: Vec<f32>,
     rewards: Vec<f32>,
+    costs: Vec<f32>,
     terminated: Vec<bool>,
 }
 
@@ -35,6 +36,7 @@ impl ReplayBuffer {
             next_obs: vec![0.0; capacity * obs_dim],
             actions: vec![0.0; capacity * act_dim],
             rewards: vec![0.0; capacity],
+            costs: vec![0.0; capacity],
             terminated: vec![false; capacity],
         }
     }
@@ -48,12 +50,13 @@ impl ReplayBuffer {
         self.capacity
     }
     /// Stores a transition, overwriting the oldest when full.
-    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, next_obs: &[f32], terminated: bool) {
+    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, cost: f32, next_obs: &[f32], terminated: bool) {
         let (i, d, a) = (self.next, self.obs_dim, self.act_dim);
         self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
         self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
         self.actions[i * a..(i + 1) * a].copy_from_slice(action);
         self.rewards[i] = reward;
+        self.costs[i] = cost;
         self.terminated[i] = terminated;
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
@@ -78,12 +81,18 @@ impl ReplayBuffer {
         (self.rewards[k], self.terminated[k])
     }
 
+    /// Cost of transition `k`.
+    pub fn cost(&self, k: usize) -> f32 {
+        self.costs[k]
+    }
+
     /// Writes the buffer into `ck` under `name.*`.
     pub fn save(&self, ck: &mut Checkpoint, name: &str) {
         ck.put_f32(&format!("{name}.obs"), &self.obs);
         ck.put_f32(&format!("{name}.next_obs"), &self.next_obs);
         ck.put_f32(&format!("{name}.actions"), &self.actions);
         ck.put_f32(&format!("{name}.rewards"), &self.rewards);
+        ck.put_f32(&format!("{name}.costs"), &self.costs);
         ck.put(&format!("{name}.terminated"), Array::U8(self.terminated.iter().map(|&t| t as u8).collect()));
         ck.put(&format!("{name}.len_next"), Array::U32(vec![self.len as u32, self.next as u32]));
     }
@@ -93,6 +102,7 @@ impl ReplayBuffer {
         ck.load_f32(&format!("{name}.next_obs"), &mut self.next_obs)?;
         ck.load_f32(&format!("{name}.actions"), &mut self.actions)?;
         ck.load_f32(&format!("{name}.rewards"), &mut self.rewards)?;
+        ck.load_f32(&format!("{name}.costs"), &mut self.costs)?;
         let term = ck.u8(&format!("{name}.terminated"))?;
         match (term.len() == self.capacity, ck.u32(&format!("{name}.len_next"))?) {
             (true, &[len, next]) if (len as usize) <= self.capacity && (next as usize) < self.capacity => {
@@ -113,7 +123,7 @@ mod tests {
     fn keeps_the_newest_and_truncation_is_not_done() {
         let mut b = ReplayBuffer::new(3, 1, 2);
         for i in 0..5 {
-            b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, &[i as f32 + 1.0], i == 4);
+            b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, 0.5 * i as f32, &[i as f32 + 1.0], i == 4);
         }
         assert_eq!(b.len(), 3);
         let mut kept: Vec<f32> = b.obs.clone();
@@ -128,7 +138,9 @@ mod tests {
         b.save(&mut ck, "r");
         let mut back = ReplayBuffer::new(3, 1, 2);
         back.load(&ck, "r").unwrap();
+        assert_eq!(back.costs, b.costs);
         assert_eq!((back.obs, back.actions, back.len, back.next), (b.obs, b.actions, b.len, b.next));
+        assert_eq!(back.cost(0), 1.5, "slot 0 holds transition 3");
         assert!(ReplayBuffer::new(4, 1, 2).load(&ck, "r").is_err(), "another capacity is refused");
     }
 }

@@ -12,8 +12,9 @@ use crate::checkpoint::Checkpoint;
 use crate::config::{Algo, TrainConfig};
 use crate::dqn::{Dqn, DqnRun};
 use crate::export::{self, ActionHead};
+use crate::lagrange::{Lagrange, Multiplier, PidLagrangian};
 use crate::policy::{evaluate, FnActor, Policy};
-use crate::ppo::{Ppo, PpoRun};
+use crate::ppo::{Penalty, Ppo, PpoRun};
 use crate::reinforce::{Reinforce, ReinforceRun};
 use crate::sac::{Sac, SacRun};
 use crate::tabular::{QTable, TabularRun, TdTarget};
@@ -49,6 +50,11 @@ pub struct Summary {
     /// evaluated above), and the final policy's evaluation mean.
     pub best_policy_timesteps: Option<u64>,
     pub final_policy_eval_mean_return: Option<f64>,
+    /// Cost paid by all training steps (learners that track it: on-policy and SAC).
+    pub training_cost: Option<f64>,
+    /// The cost limit of a constrained learner, and its final multiplier.
+    pub cost_limit: Option<f64>,
+    pub lambda: Option<f64>,
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> LearnError + '_ {
@@ -130,6 +136,14 @@ trait Job {
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError>;
     fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError>;
     fn greedy(&self) -> Greedy<'_>;
+    /// Cost paid by all training steps so far, where tracked.
+    fn training_cost(&self) -> Option<f64> {
+        None
+    }
+    /// A constrained learner's cost limit and current λ.
+    fn constraint(&self) -> Option<(f64, f64)> {
+        None
+    }
 }
 
 fn csv(values: &[&dyn std::fmt::Display]) -> String {
@@ -144,7 +158,13 @@ impl Job for PpoRun<'_> {
         PpoRun::timesteps(self)
     }
     fn header(&self) -> &'static str {
-        "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,steps_per_s"
+        "timesteps,iteration,episode_return,episode_cost,episodes,learning_rate,clip_range,pg_loss,value_loss,entropy,approx_kl,clip_frac,explained_variance,cumulative_cost,lambda,cost_value_loss,steps_per_s"
+    }
+    fn training_cost(&self) -> Option<f64> {
+        Some(PpoRun::training_cost(self))
+    }
+    fn constraint(&self) -> Option<(f64, f64)> {
+        self.agent.cost.as_ref().map(|cp| (cp.multiplier.cost_limit(), cp.multiplier.lambda()))
     }
     fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
         let s = self.iterate()?;
@@ -164,6 +184,9 @@ impl Job for PpoRun<'_> {
                 &s.approx_kl,
                 &s.clip_frac,
                 &s.explained_variance,
+                &s.cumulative_cost,
+                &s.lambda,
+                &s.cost_value_loss,
                 &sps,
             ]),
             episode_return: s.episode_return,
@@ -295,7 +318,13 @@ impl Job for SacRun<'_> {
         SacRun::timesteps(self)
     }
     fn header(&self) -> &'static str {
-        "timesteps,episode_return,episode_cost,episodes,actor_loss,critic_loss,ent_coef,ent_coef_loss,steps_per_s"
+        "timesteps,episode_return,episode_cost,episodes,actor_loss,critic_loss,ent_coef,ent_coef_loss,cumulative_cost,lambda,cost_critic_loss,steps_per_s"
+    }
+    fn training_cost(&self) -> Option<f64> {
+        Some(self.collector.training_cost)
+    }
+    fn constraint(&self) -> Option<(f64, f64)> {
+        self.agent.cost.as_ref().map(|c| (c.multiplier.cost_limit(), c.multiplier.lambda()))
     }
     fn advance(&mut self, elapsed_s: f64) -> Result<Option<Row>, LearnError> {
         Ok(self.iterate()?.map(|s| {
@@ -310,6 +339,9 @@ impl Job for SacRun<'_> {
                     &s.critic_loss,
                     &s.ent_coef,
                     &s.ent_coef_loss,
+                    &s.cumulative_cost,
+                    &s.lambda,
+                    &s.cost_critic_loss,
                     &sps,
                 ]),
                 episode_return: s.episode_return,
@@ -444,7 +476,7 @@ pub fn run(
 ) -> Result<Outcome, LearnError> {
     let seed = cfg.seed;
     match cfg.algo {
-        Algo::Ppo | Algo::A2c => {
+        Algo::Ppo | Algo::A2c | Algo::PpoLag | Algo::PpoPidLag | Algo::Rcpo => {
             let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
             let probe = make(&cfg.env)?;
             let mut agent = match probe.action_space().as_box() {
@@ -460,6 +492,15 @@ pub fn run(
                     Ppo::new(on_policy, obs_dim, n_actions, seed)?
                 }
             };
+            let lagrange = || Lagrange::new(cfg.lagrange.clone()).map(Multiplier::Lagrange);
+            agent = match cfg.algo {
+                Algo::PpoLag => agent.with_cost(lagrange()?, Penalty::Advantage, seed),
+                Algo::Rcpo => agent.with_cost(lagrange()?, Penalty::Reward, seed),
+                Algo::PpoPidLag => {
+                    agent.with_cost(Multiplier::Pid(PidLagrangian::new(cfg.pid.clone())?), Penalty::Advantage, seed)
+                }
+                _ => agent,
+            };
             drive(cfg, out, opts, &mut PpoRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::Reinforce => {
@@ -473,9 +514,12 @@ pub fn run(
             let mut agent = Dqn::new(cfg.dqn.clone(), obs_dim, n_actions, seed)?;
             drive(cfg, out, opts, &mut DqnRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
-        Algo::Sac => {
+        Algo::Sac | Algo::SacLag => {
             let (obs_dim, act_dim) = continuous_dims(&cfg.env)?;
             let mut agent = Sac::new(cfg.sac.clone(), obs_dim, act_dim, seed)?;
+            if cfg.algo == Algo::SacLag {
+                agent = agent.with_cost(Multiplier::Lagrange(Lagrange::new(cfg.lagrange.clone())?), seed)?;
+            }
             drive(cfg, out, opts, &mut SacRun::new(&mut agent, &cfg.env, cfg.total_timesteps, seed)?, progress)
         }
         Algo::Td3 | Algo::Ddpg => {
@@ -657,6 +701,9 @@ fn drive(
         update_gflops: if st.update_seconds > 0.0 { st.update_flops / st.update_seconds / 1e9 } else { 0.0 },
         best_policy_timesteps,
         final_policy_eval_mean_return,
+        training_cost: job.training_cost(),
+        cost_limit: job.constraint().map(|c| c.0),
+        lambda: job.constraint().map(|c| c.1),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

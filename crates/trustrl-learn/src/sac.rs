@@ -13,9 +13,17 @@
 //!
 //! Targets bootstrap unless the transition terminated: truncated ones keep `γ·V(s')`. The critics'
 //! work (steps 2–4) runs on two threads when `threads = 2`, deterministically.
+//!
+//! # SAC-Lag
+//! [`Sac::with_cost`] adds a cost critic `Q_c` (one network with a Polyak target, trained on
+//! `y_c = c + γ (1 − terminated) Q'_c(s', a')`, the same `a'`) and a Lagrange multiplier fed the
+//! cost of each finished training episode; the actor's loss becomes OmniSafe's `SACLag`
+//! `(α log π − min_j Q_j + λ·Q_c)/(1 + λ)` (Ha et al. 2020, "Learning to Walk in the Real World
+//! with Minimal Human Effort"; Ray et al. 2019).
 
 use crate::checkpoint::{load_adam, put_adam, Checkpoint};
 use crate::distributions::{SquashedGaussian, SquashedSample};
+use crate::lagrange::Multiplier;
 use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic};
 use crate::LearnError;
 use rand::SeedableRng;
@@ -131,6 +139,15 @@ pub struct Sac {
     target_entropy: f64,
     obs_dim: usize,
     act_dim: usize,
+    /// The cost critic and multiplier of SAC-Lag (`None`: plain SAC).
+    pub cost: Option<SacCost>,
+}
+
+/// The constrained part of SAC-Lag.
+pub struct SacCost {
+    pub critic: Critic,
+    pub multiplier: Multiplier,
+    y: Vec<f32>,
 }
 
 /// Diagnostics of one training phase (SB3's names).
@@ -147,6 +164,11 @@ pub struct SacStats {
     pub gradient_steps: usize,
     pub update_seconds: f64,
     pub update_flops: f64,
+    /// Cost of every training step so far.
+    pub cumulative_cost: f64,
+    /// λ after this phase and the cost critic's loss (NaN for plain SAC).
+    pub lambda: f64,
+    pub cost_critic_loss: f64,
 }
 
 impl Sac {
@@ -167,7 +189,17 @@ impl Sac {
             cfg,
             obs_dim,
             act_dim,
+            cost: None,
         })
+    }
+    /// Makes this SAC-Lag: adds a cost critic (initialized from its own stream of `seed`) and
+    /// `multiplier`.
+    pub fn with_cost(mut self, multiplier: Multiplier, seed: u64) -> Result<Self, LearnError> {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC0_57C0_57);
+        let c = &self.cfg;
+        let critic = Critic::new(self.obs_dim, self.act_dim, &c.hidden, c.learning_rate, c.batch_size, &mut rng)?;
+        self.cost = Some(SacCost { critic, multiplier, y: vec![0.0; c.batch_size] });
+        Ok(self)
     }
     /// The current α.
     pub fn ent_coef(&self) -> f64 {
@@ -187,6 +219,10 @@ impl Sac {
         for (j, c) in self.critics.iter().enumerate() {
             c.save(ck, &format!("critic{j}"));
         }
+        if let Some(cost) = &self.cost {
+            cost.critic.save(ck, "cost_critic");
+            ck.put_json("sac_multiplier", &cost.multiplier)?;
+        }
         Ok(())
     }
     pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
@@ -197,11 +233,17 @@ impl Sac {
         for (j, c) in self.critics.iter_mut().enumerate() {
             c.load(ck, &format!("critic{j}"))?;
         }
+        if let Some(cost) = &mut self.cost {
+            cost.critic.load(ck, "cost_critic")?;
+            cost.multiplier = ck.json("sac_multiplier")?;
+        }
         Ok(())
     }
     /// Floating-point work of one gradient step at batch `b`.
     pub fn update_flops(&self, b: usize) -> f64 {
-        self.actor.train_flops(b) + self.actor.forward_flops(b) + self.critics.iter().map(|c| c.flops(b)).sum::<f64>()
+        self.actor.train_flops(b)
+            + self.actor.forward_flops(b)
+            + self.critics.iter().chain(self.cost.as_ref().map(|c| &c.critic)).map(|c| c.flops(b)).sum::<f64>()
     }
 }
 
@@ -364,6 +406,15 @@ impl<'a> SacRun<'a> {
         stats.ent_coef_loss /= n;
         stats.ent_coef = self.agent.ent_coef();
         (stats.episode_return, stats.episode_cost, stats.episodes) = self.collector.take_finished();
+        stats.cumulative_cost = self.collector.training_cost;
+        (stats.lambda, stats.cost_critic_loss) = (f64::NAN, f64::NAN);
+        if let Some(cost) = &mut self.agent.cost {
+            if stats.episodes > 0 {
+                cost.multiplier.update(stats.episode_cost)?;
+            }
+            stats.lambda = cost.multiplier.lambda();
+            stats.cost_critic_loss = cost.critic.loss;
+        }
         stats.update_seconds = t_update.elapsed().as_secs_f64();
         stats.update_flops = c.gradient_steps as f64 * self.agent.update_flops(c.batch_size);
         Ok(Some(stats))
@@ -422,18 +473,48 @@ impl<'a> SacRun<'a> {
             cr.q_and_input_grad(x_pi)
         })?;
         stats.critic_loss += 0.5 * agent.critics.iter().map(|cr| cr.loss).sum::<f64>();
-        // 4. Actor: α log π(a_π|s) − min_j Q_j(s, a_π), mean over the batch.
+        // SAC-Lag: the cost critic's TD step toward c + γ(1 − terminated)·Q'_c(s', a'), then
+        // Q_c(s, a_π) and its action gradient.
+        let mut lambda = 0.0f32;
+        if let Some(cost) = &mut agent.cost {
+            cost.critic.target_q(&s.x_next)?;
+            for j in 0..b {
+                let (_, term) = buf.reward_terminated(s.idx[j]);
+                let next = if term { 0.0 } else { c.gamma as f32 * cost.critic.q_next[j] };
+                cost.y[j] = buf.cost(s.idx[j]) + next;
+            }
+            cost.critic.update(&s.x, &cost.y, 0.5)?;
+            cost.critic.q_and_input_grad(&s.x_pi)?;
+            lambda = cost.multiplier.lambda() as f32;
+        }
+        // 4. Actor: α log π(a_π|s) − min_j Q_j(s, a_π) (+ λ·Q_c(s, a_π), all over 1 + λ), mean
+        // over the batch.
         let (c0, c1) = (&agent.critics[0], &agent.critics[1]);
+        let qc = agent.cost.as_ref().map(|cost| &cost.critic);
         let mut actor_loss = 0.0f64;
         s.d_out.fill(0.0);
         let inv_b = 1.0 / b as f32;
+        let scale = 1.0 / (1.0 + lambda);
         for j in 0..b {
             let k = if c1.q_pi[j] < c0.q_pi[j] { c1 } else { c0 };
-            actor_loss += (alpha as f32 * s.pi[j].log_prob - k.q_pi[j]) as f64 / b as f64;
             let row = &k.dq_dx[j * (d + a) + d..(j + 1) * (d + a)];
-            s.d_action.iter_mut().zip(row).for_each(|(g, &dq)| *g = -dq * inv_b);
+            match qc {
+                None => {
+                    actor_loss += (alpha as f32 * s.pi[j].log_prob - k.q_pi[j]) as f64 / b as f64;
+                    s.d_action.iter_mut().zip(row).for_each(|(g, &dq)| *g = -dq * inv_b);
+                }
+                Some(qc) => {
+                    let l = (alpha as f32 * s.pi[j].log_prob - k.q_pi[j] + lambda * qc.q_pi[j]) * scale;
+                    actor_loss += l as f64 / b as f64;
+                    let row_c = &qc.dq_dx[j * (d + a) + d..(j + 1) * (d + a)];
+                    for ((g, &dq), &dqc) in s.d_action.iter_mut().zip(row).zip(row_c) {
+                        *g = (-dq + lambda * dqc) * scale * inv_b;
+                    }
+                }
+            }
             let (dm, ds) = s.d_out[j * 2 * a..(j + 1) * 2 * a].split_at_mut(a);
-            SquashedGaussian::backward(&s.pi[j], alpha as f32 * inv_b, &s.d_action, dm, ds);
+            let alpha_coef = if qc.is_some() { alpha as f32 * scale } else { alpha as f32 };
+            SquashedGaussian::backward(&s.pi[j], alpha_coef * inv_b, &s.d_action, dm, ds);
         }
         stats.actor_loss += actor_loss;
         agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
@@ -442,6 +523,9 @@ impl<'a> SacRun<'a> {
         self.updates += 1;
         if self.updates.is_multiple_of(c.target_update_interval as u64) {
             agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
+            if let Some(cost) = &mut agent.cost {
+                cost.critic.polyak(c.tau);
+            }
         }
         Ok(())
     }

@@ -150,3 +150,31 @@ fn sac_and_td3_results_do_not_depend_on_the_critic_threads() {
         assert!(policy(1) == policy(2), "{algo}: one and two critic threads trained different policies");
     }
 }
+
+#[test]
+fn ppo_lag_and_pid_lag_resume_bitwise_with_their_multipliers() {
+    // SafeCartPole episodes are short and costly at first, so λ moves within the run.
+    for (algo, extra) in
+        [("ppo_lag", "[lagrange]\ncost_limit = 2.0\nlr = 0.1\n"), ("ppo_pid_lag", "[pid]\ncost_limit = 2.0\n")]
+    {
+        let toml = format!(
+            "env = \"SafeCartPole-v0\"\nalgo = \"{algo}\"\ntotal_timesteps = 4096\n{EVERY}\
+             [ppo]\nn_envs = 2\nn_steps = 128\n{extra}"
+        );
+        check_resume_is_bitwise(algo, &toml, 2000, true);
+    }
+}
+
+#[test]
+fn rcpo_and_sac_lag_resume_bitwise() {
+    let toml = format!(
+        "env = \"SafeCartPole-v0\"\nalgo = \"rcpo\"\ntotal_timesteps = 4096\n{EVERY}\
+         [ppo]\nn_envs = 2\nn_steps = 128\n[lagrange]\ncost_limit = 2.0\noptimizer = \"sgd\"\nlr = 0.01\n"
+    );
+    check_resume_is_bitwise("rcpo", &toml, 2000, true);
+    let toml = format!(
+        "env = \"SafeNavigation-v0\"\nalgo = \"sac_lag\"\ntotal_timesteps = 3000\n{EVERY}\
+         [sac]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\n[lagrange]\ncost_limit = 0.1\n"
+    );
+    check_resume_is_bitwise("sac_lag", &toml, 1234, true);
+}

@@ -4,6 +4,7 @@ pub mod eval;
 pub mod export;
 pub mod parity;
 pub mod plot;
+pub mod study;
 pub mod train;
 
 use trustrl_env::EnvError;

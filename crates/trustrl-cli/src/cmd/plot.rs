@@ -1,5 +1,6 @@
 //! `trustrl plot`: learning curves (episode return against environment steps) of one or more runs,
-//! grouped by configuration: the mean across seeds as a line, min–max across seeds as a band.
+//! grouped by configuration: the mean across seeds as a line, min–max across seeds as a band. When
+//! the runs paid costs, a second panel draws episode cost with the cost limit as a dashed line.
 
 use crate::usage;
 use plotters::prelude::*;
@@ -18,6 +19,9 @@ pub struct Args {
     /// Points of the common step grid the curves are resampled on.
     #[arg(long, default_value_t = 100)]
     points: usize,
+    /// Draw this cost limit as a line on the cost panel (default: the runs' own, from summary.json).
+    #[arg(long)]
+    cost_limit: Option<f64>,
 }
 
 /// Font files tried for the labels (the image is drawn without text if none is found).
@@ -27,15 +31,15 @@ const FONTS: &[&str] = &[
     "/usr/share/fonts/dejavu/DejaVuSans.ttf",
 ];
 
-/// `(timesteps, smoothed episode return)` of a run's metrics.csv, NaN rows skipped.
-fn curve(run: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
+/// `(timesteps, smoothed value)` of a metrics.csv column, NaN rows skipped.
+fn curve(run: &Path, column: &str) -> anyhow::Result<Vec<(f64, f64)>> {
     let path = run.join("metrics.csv");
     let text = std::fs::read_to_string(&path).map_err(|e| crate::UsageError(format!("{}: {e}", path.display())))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
-    let (Some(ts), Some(ret)) = (col("timesteps"), col("episode_return")) else {
-        return usage(format!("{}: no timesteps/episode_return columns", path.display()));
+    let (Some(ts), Some(ret)) = (col("timesteps"), col(column)) else {
+        return usage(format!("{}: no timesteps/{column} columns", path.display()));
     };
     let mut raw = Vec::new();
     for l in lines {
@@ -88,74 +92,135 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if a.points < 2 {
         return usage("--points must be at least 2");
     }
+    // A cost limit from the option, else from the first run whose summary names one.
+    let limit = a.cost_limit.or_else(|| {
+        a.runs.iter().find_map(|r| {
+            let text = std::fs::read_to_string(r.join("summary.json")).ok()?;
+            serde_json::from_str::<serde_json::Value>(&text).ok()?.get("cost_limit")?.as_f64()
+        })
+    });
+    let n = draw(&a.runs, &a.out, a.points, limit)?;
+    println!("wrote {} ({n} curves from {} runs)", a.out.display(), a.runs.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One panel's series: label and `(x, mean, min, max)` rows.
+type Series = Vec<(String, Vec<(f64, f64, f64, f64)>)>;
+
+/// Groups runs by config and resamples `column` on a common grid.
+fn series(runs: &[PathBuf], column: &str, points: usize) -> anyhow::Result<Series> {
     let mut groups: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
-    for r in &a.runs {
-        let c = curve(r)?;
+    for r in runs {
+        let c = curve(r, column)?;
         if c.is_empty() {
             return usage(format!("{}: no finished episodes in metrics.csv", r.display()));
         }
         groups.entry(group(r)).or_default().push(c);
     }
     let x_max = groups.values().flatten().filter_map(|c| c.last().map(|p| p.0)).fold(0.0, f64::max);
-    let (mut y_min, mut y_max) = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut series = Vec::new();
-    for (name, curves) in &groups {
-        let grid: Vec<f64> = (0..a.points).map(|i| x_max * i as f64 / (a.points - 1) as f64).collect();
-        let rows: Vec<(f64, f64, f64, f64)> = grid
-            .iter()
-            .map(|&x| {
-                let ys: Vec<f64> = curves.iter().map(|c| at(c, x)).collect();
-                let mean = ys.iter().sum::<f64>() / ys.len() as f64;
-                let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                (x, mean, lo, hi)
-            })
-            .collect();
-        for r in &rows {
-            y_min = y_min.min(r.2);
-            y_max = y_max.max(r.3);
-        }
-        series.push((format!("{name} ({} run{})", curves.len(), if curves.len() == 1 { "" } else { "s" }), rows));
-    }
+    let grid: Vec<f64> = (0..points).map(|i| x_max * i as f64 / (points - 1) as f64).collect();
+    Ok(groups
+        .iter()
+        .map(|(name, curves)| {
+            let rows = grid
+                .iter()
+                .map(|&x| {
+                    let ys: Vec<f64> = curves.iter().map(|c| at(c, x)).collect();
+                    let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+                    let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    (x, mean, lo, hi)
+                })
+                .collect();
+            (format!("{name} ({} run{})", curves.len(), if curves.len() == 1 { "" } else { "s" }), rows)
+        })
+        .collect())
+}
+
+/// Draws episode return against steps, and below it episode cost with the limit as a dashed line
+/// when any run paid a cost (or a limit is given). Returns the number of curves per panel.
+pub fn draw(runs: &[PathBuf], out: &Path, points: usize, cost_limit: Option<f64>) -> anyhow::Result<usize> {
+    let returns = series(runs, "episode_return", points)?;
+    let costs = series(runs, "episode_cost", points).ok();
+    let costs = costs.filter(|c| cost_limit.is_some() || c.iter().any(|(_, rows)| rows.iter().any(|r| r.3 > 0.0)));
     let text = FONTS.iter().find_map(|f| std::fs::read(f).ok()).is_some_and(|bytes| {
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
     });
-    let pad = ((y_max - y_min) * 0.05).max(1e-6);
+    let height = if costs.is_some() { 960 } else { 600 };
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(&a.out, (960, 600)).into_drawing_area();
+        let root = BitMapBackend::new(out, (960, height)).into_drawing_area();
         root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root);
-        chart.margin(20);
-        if text {
-            chart
-                .caption("episode return (mean, min–max over seeds)", ("sans-serif", 22))
-                .x_label_area_size(40)
-                .y_label_area_size(60);
-        }
-        let mut chart = chart.build_cartesian_2d(0.0..x_max.max(1.0), (y_min - pad)..(y_max + pad))?;
-        if text {
-            chart.configure_mesh().x_desc("environment steps").y_desc("episode return").draw()?;
-        } else {
-            chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
-        }
-        for (i, (label, rows)) in series.iter().enumerate() {
-            let color = Palette99::pick(i).to_rgba();
-            let band: Vec<(f64, f64)> =
-                rows.iter().map(|r| (r.0, r.3)).chain(rows.iter().rev().map(|r| (r.0, r.2))).collect();
-            chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2))))?;
-            let line = chart.draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.1)), color.stroke_width(2)))?;
-            if text {
-                line.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        let panels: Vec<_> = match &costs {
+            Some(c) => {
+                let (top, bottom) = root.split_vertically(height / 2);
+                vec![(top, &returns, "episode return", None), (bottom, c, "episode cost", cost_limit)]
             }
-        }
-        if text {
-            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+            None => vec![(root.clone(), &returns, "episode return", None)],
+        };
+        for (area, series, what, limit) in panels {
+            panel(&area, series, what, limit, text)?;
         }
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow::anyhow!("drawing {}: {e}", a.out.display()))?;
-    println!("wrote {} ({} curves from {} runs)", a.out.display(), series.len(), a.runs.len());
-    Ok(ExitCode::SUCCESS)
+    draw().map_err(|e| anyhow::anyhow!("drawing {}: {e}", out.display()))?;
+    Ok(returns.len())
+}
+
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    series: &Series,
+    what: &str,
+    limit: Option<f64>,
+    text: bool,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let x_max = series.iter().flat_map(|s| s.1.last()).map(|r| r.0).fold(0.0, f64::max);
+    let (mut y_min, mut y_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for r in series.iter().flat_map(|s| &s.1) {
+        y_min = y_min.min(r.2);
+        y_max = y_max.max(r.3);
+    }
+    if let Some(l) = limit {
+        (y_min, y_max) = (y_min.min(l), y_max.max(l));
+    }
+    let pad = ((y_max - y_min) * 0.05).max(1e-6);
+    let mut chart = ChartBuilder::on(area);
+    chart.margin(20);
+    if text {
+        chart
+            .caption(format!("{what} (mean, min–max over seeds)"), ("sans-serif", 22))
+            .x_label_area_size(40)
+            .y_label_area_size(60);
+    }
+    let mut chart = chart.build_cartesian_2d(0.0..x_max.max(1.0), (y_min - pad)..(y_max + pad))?;
+    if text {
+        chart.configure_mesh().x_desc("environment steps").y_desc(what).draw()?;
+    } else {
+        chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
+    }
+    for (i, (label, rows)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let band: Vec<(f64, f64)> =
+            rows.iter().map(|r| (r.0, r.3)).chain(rows.iter().rev().map(|r| (r.0, r.2))).collect();
+        chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2))))?;
+        let line = chart.draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.1)), color.stroke_width(2)))?;
+        if text {
+            line.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+    }
+    if let Some(l) = limit {
+        let dashes = DashedLineSeries::new(vec![(0.0, l), (x_max.max(1.0), l)], 10, 6, BLACK.stroke_width(2));
+        let drawn = chart.draw_series(dashes)?;
+        if text {
+            drawn.label(format!("cost limit {l}")).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        }
+    }
+    if text {
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    Ok(())
 }

@@ -1,0 +1,96 @@
+//! `trustrl study`: trains every config over several seeds (in parallel, one run per core), then
+//! writes `study.md` (the table of [`trustrl_learn::study`]), `study.json` (every run's figures) and
+//! `study.png` (return and cost against steps, with the cost limit).
+
+use crate::usage;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use trustrl_learn::config::TrainConfig;
+use trustrl_learn::study::{analyze, markdown, RunResult};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Training configs; the first is the baseline the return ratio is taken against.
+    #[arg(required = true)]
+    configs: Vec<PathBuf>,
+    /// Seeds 0..N.
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Runs at a time (each on one core).
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// The cost limit of the table's overshoot column and the plot's line.
+    #[arg(long, default_value_t = 25.0)]
+    cost_limit: f64,
+    /// Study folder: one run folder `<config name>-s<seed>` per run, and the reports.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reuse run folders that already hold a summary.json instead of training them again.
+    #[arg(long)]
+    reuse: bool,
+    /// Override a key in every config, e.g. --set total_timesteps=100000 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    if a.jobs == 0 || a.seeds == 0 {
+        return usage("--jobs and --seeds must be at least 1");
+    }
+    let mut grid = Vec::new();
+    for path in &a.configs {
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) => return usage(format!("cannot read {}: {e}", path.display())),
+        };
+        let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("run").to_string();
+        for seed in 0..a.seeds {
+            let mut overrides = a.set.clone();
+            overrides.push(format!("seed={seed}"));
+            let cfg = match TrainConfig::from_toml(&text, &overrides) {
+                Ok(c) => c,
+                Err(e) => return usage(format!("{}: {}", path.display(), e.to_string().replace('\n', " "))),
+            };
+            grid.push((name.clone(), seed, cfg, a.out.join(format!("{name}-s{seed}"))));
+        }
+    }
+    std::fs::create_dir_all(&a.out)?;
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..a.jobs.min(grid.len()) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some((name, seed, cfg, dir)) = grid.get(i) else { break };
+                if a.reuse && dir.join("summary.json").exists() {
+                    continue;
+                }
+                match trustrl_learn::run::train(cfg, dir, |_| {}) {
+                    Ok(sm) => eprintln!(
+                        "{name} seed {seed}: eval return {:.2}, cost {:.1}; {:.0} s",
+                        sm.eval_mean_return, sm.eval_mean_cost, sm.wall_clock_s
+                    ),
+                    Err(e) => {
+                        failures.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{name} seed {seed}: {e}"))
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
+    if !failures.is_empty() {
+        anyhow::bail!("{} run(s) failed: {}", failures.len(), failures.join("; "));
+    }
+    let results: Vec<RunResult> =
+        grid.iter().map(|(name, seed, _, dir)| analyze(dir, name, *seed, a.cost_limit)).collect::<Result<_, _>>()?;
+    let table = markdown(&results, a.cost_limit);
+    std::fs::write(a.out.join("study.md"), &table)?;
+    std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&results)?)?;
+    let dirs: Vec<PathBuf> = grid.iter().map(|g| g.3.clone()).collect();
+    crate::cmd::plot::draw(&dirs, &a.out.join("study.png"), 100, Some(a.cost_limit))?;
+    println!("{table}");
+    println!("wrote {} (study.md, study.json, study.png)", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
