@@ -20,7 +20,11 @@
 //!   `policy.json` + `policy.safetensors`, see [`export`]);
 //! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment;
 //! - [`lagrange`]: Lagrange multipliers for cost constraints ([`lagrange::Lagrange`],
-//!   [`lagrange::PidLagrangian`]), the parts the constrained learners are composed from.
+//!   [`lagrange::PidLagrangian`]), the parts the constrained learners are composed from:
+//!   [`ppo::Ppo::with_cost`] adds a cost critic and a multiplier to PPO ([`ppo::Penalty::Advantage`]:
+//!   PPO-Lag / PPO-PID-Lag; [`ppo::Penalty::Reward`]: RCPO), [`sac::Sac::with_cost`] makes SAC-Lag;
+//! - [`study`]: several configs × seeds summarized (final return and cost, cumulative training
+//!   cost, cost overshoot), as `trustrl study` prints.
 //!
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
 //! [`distributions::SquashedGaussian`].

@@ -402,6 +402,9 @@ impl Job for Td3Run<'_> {
     fn greedy(&self) -> Greedy<'_> {
         tanh_policy(self.agent.actor.clone(), &self.collector.scale)
     }
+    fn training_cost(&self) -> Option<f64> {
+        Some(self.collector.training_cost)
+    }
 }
 
 /// One line of progress, for any algorithm.

@@ -14,7 +14,7 @@ use std::path::Path;
 /// SafetyPointGoal configs), so single noisy rollouts do not count as overshoot.
 pub const OVERSHOOT_WINDOW: usize = 10;
 /// Reports averaged for the end-of-training episode return and cost.
-pub const TAIL_REPORTS: usize = 10;
+pub const TAIL_REPORTS: usize = 25;
 
 /// What one finished run shows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -187,14 +187,14 @@ mod tests {
     fn overshoot_is_over_the_smoothed_cost_and_ratios_use_the_first_config() {
         let dir = std::env::temp_dir().join(format!("trustrl-study-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        // 10 reports at cost 20, one spike of 120, then 10 at 30: the 10-report average peaks at
-        // (9·20 + 120)/10 = 30 after the spike, then (120 + 9·30)/10 = 39 at most.
+        // 10 reports at cost 20, one spike of 120, then 30 at 30: the 10-report average peaks at
+        // (120 + 9·30)/10 = 39 just before the spike leaves the window.
         let mut csv = String::from("timesteps,episode_return,episode_cost\n");
-        let costs: Vec<f64> = [vec![20.0; 10], vec![120.0], vec![30.0; 10]].concat();
+        let costs: Vec<f64> = [vec![20.0; 10], vec![120.0], vec![30.0; 30]].concat();
         for (i, c) in costs.iter().enumerate() {
             csv += &format!("{},{},{c}\n", i * 10, i as f64);
         }
-        csv += "220,NaN,NaN\n";
+        csv += "420,NaN,NaN\n";
         std::fs::write(dir.join("metrics.csv"), csv).unwrap();
         std::fs::write(
             dir.join("summary.json"),
@@ -203,7 +203,8 @@ mod tests {
         .unwrap();
         let r = analyze(&dir, "lag", 0, 25.0).unwrap();
         assert!((r.max_overshoot - 14.0).abs() < 1e-9, "{}", r.max_overshoot);
-        assert_eq!((r.train_cost, r.train_return), (30.0, (11..21).sum::<usize>() as f64 / 10.0));
+        let tail_return = (41 - TAIL_REPORTS..41).sum::<usize>() as f64 / TAIL_REPORTS as f64;
+        assert_eq!((r.train_cost, r.train_return), (30.0, tail_return));
         assert_eq!((r.eval_cost, r.cumulative_cost, r.final_lambda), (12.0, 500.0, Some(0.5)));
         let under = analyze(&dir, "lag", 0, 100.0).unwrap();
         assert_eq!(under.max_overshoot, 0.0);
