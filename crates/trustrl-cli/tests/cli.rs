@@ -34,7 +34,7 @@ fn envs_lists_every_id_with_spaces_and_parameters() {
     assert!(o.stdout.contains("Discrete(2)") && o.stdout.contains("max_torque=2"), "{}", o.stdout);
     let j = trustrl(&["envs", "--json"]);
     let v: serde_json::Value = serde_json::from_str(&j.stdout).unwrap();
-    assert_eq!(v.as_array().unwrap().len(), 10);
+    assert_eq!(v.as_array().unwrap().len(), 13);
 }
 
 #[test]
@@ -196,6 +196,45 @@ fn train_stop_at_then_resume_ends_like_an_uninterrupted_run() {
     let o = trustrl(&["train", cfg.to_str().unwrap(), "--resume", parts.to_str().unwrap()]);
     assert_eq!(o.code, 2, "{}", o.stderr);
     let o = trustrl(&["train", "--resume", dir.join("nothing").to_str().unwrap()]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-study-{}", std::process::id()));
+    let cfg = |algo: &str| {
+        let p = dir.join(format!("{algo}-scp.toml"));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            &p,
+            format!(
+                "env = \"SafeCartPole-v0\"\nalgo = \"{algo}\"\ntotal_timesteps = 2048\neval_freq = 0\neval_episodes = 2\n\
+                 [ppo]\nn_envs = 2\nn_steps = 128\n[lagrange]\ncost_limit = 5.0\n"
+            ),
+        )
+        .unwrap();
+        p.display().to_string()
+    };
+    let (ppo, lag) = (cfg("ppo"), cfg("ppo_lag"));
+    let out = dir.join("study");
+    let o = trustrl(&["study", &ppo, &lag, "--seeds", "2", "--cost-limit", "5", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    for f in ["study.md", "study.json", "study.png", "ppo-scp-s0/summary.json", "ppo_lag-scp-s1/metrics.csv"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let table = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(table.contains("| ppo-scp | 2 |") && table.contains("| ppo_lag-scp | 2 |"), "{table}");
+    let runs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    assert_eq!(runs.as_array().unwrap().len(), 4);
+    assert!(runs[2]["final_lambda"].as_f64().is_some() && runs[0]["final_lambda"].is_null());
+    // The cost panel's limit line comes from the constrained run's summary.
+    let png = dir.join("curves.png");
+    let o = trustrl(&["plot", out.join("ppo_lag-scp-s0").to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(png.exists());
+    let o = trustrl(&["study", "/no/such.toml", "--out", out.to_str().unwrap()]);
     assert_eq!(o.code, 2, "{}", o.stderr);
     let _ = std::fs::remove_dir_all(&dir);
 }
