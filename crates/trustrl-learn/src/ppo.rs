@@ -969,6 +969,9 @@ impl<'a> PpoRun<'a> {
         let clip = c.clip_range_schedule.at(c.clip_range, progress_remaining) as f32;
         agent.opt_actor.set_lr(lr);
         agent.opt_critic.set_lr(lr);
+        if let Some(cp) = &mut agent.cost {
+            cp.opt.set_lr(lr);
+        }
         let t_update = std::time::Instant::now();
         let mut stats = agent.update(
             &b.obs,

@@ -27,6 +27,11 @@ pub struct Args {
     /// Study folder: one run folder `<config name>-s<seed>` per run, and the reports.
     #[arg(long)]
     out: PathBuf,
+    /// Re-evaluate every run's exported policy deterministically over this many episodes (seeds
+    /// 3,000,000 + 1000·seed, apart from training and the runs' own evaluations) and report that as
+    /// the final return and cost; default: the runs' own final evaluation (`eval_episodes`).
+    #[arg(long)]
+    eval_episodes: Option<usize>,
     /// Reuse run folders that already hold a summary.json instead of training them again.
     #[arg(long)]
     reuse: bool,
@@ -83,8 +88,15 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if !failures.is_empty() {
         anyhow::bail!("{} run(s) failed: {}", failures.len(), failures.join("; "));
     }
-    let results: Vec<RunResult> =
+    let mut results: Vec<RunResult> =
         grid.iter().map(|(name, seed, _, dir)| analyze(dir, name, *seed, a.cost_limit)).collect::<Result<_, _>>()?;
+    if let Some(episodes) = a.eval_episodes {
+        for (r, (_, _, cfg, dir)) in results.iter_mut().zip(&grid) {
+            let (_, mut policy) = trustrl_learn::export::load_policy(dir)?;
+            let seed = 3_000_000 + 1000 * r.seed;
+            (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &cfg.env, episodes, seed)?;
+        }
+    }
     let table = markdown(&results, a.cost_limit);
     std::fs::write(a.out.join("study.md"), &table)?;
     std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&results)?)?;
