@@ -139,8 +139,8 @@ mod tests {
         let mut back = ReplayBuffer::new(3, 1, 2);
         back.load(&ck, "r").unwrap();
         assert_eq!(back.costs, b.costs);
-        assert_eq!((back.obs, back.actions, back.len, back.next), (b.obs, b.actions, b.len, b.next));
         assert_eq!(back.cost(0), 1.5, "slot 0 holds transition 3");
+        assert_eq!((back.obs, back.actions, back.len, back.next), (b.obs, b.actions, b.len, b.next));
         assert!(ReplayBuffer::new(4, 1, 2).load(&ck, "r").is_err(), "another capacity is refused");
     }
 }
