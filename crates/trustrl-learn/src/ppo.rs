@@ -410,7 +410,7 @@ impl Ppo {
     /// Makes this a constrained learner: adds a cost critic (initialized from its own stream of
     /// `seed`, so the policy and value networks are those of the unconstrained agent) and `multiplier`.
     pub fn with_cost(mut self, multiplier: Multiplier, penalty: Penalty, seed: u64) -> Self {
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC0_57C0_57);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC057_C057);
         let sizes = [vec![self.obs_dim], self.cfg.hidden.clone(), vec![1]].concat();
         let critic = mlp(&sizes, 1.0, &mut rng);
         let opt = optimizer(&self.cfg, critic.num_params());

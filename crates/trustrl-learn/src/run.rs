@@ -427,6 +427,7 @@ pub struct RunOptions {
 
 /// How a [`run`] ended.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one per run
 pub enum Outcome {
     Finished(Summary),
     /// Stopped by [`RunOptions::stop_at`]; resume with [`RunOptions::resume`].

@@ -195,7 +195,7 @@ impl Sac {
     /// Makes this SAC-Lag: adds a cost critic (initialized from its own stream of `seed`) and
     /// `multiplier`.
     pub fn with_cost(mut self, multiplier: Multiplier, seed: u64) -> Result<Self, LearnError> {
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC0_57C0_57);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC057_C057);
         let c = &self.cfg;
         let critic = Critic::new(self.obs_dim, self.act_dim, &c.hidden, c.learning_rate, c.batch_size, &mut rng)?;
         self.cost = Some(SacCost { critic, multiplier, y: vec![0.0; c.batch_size] });

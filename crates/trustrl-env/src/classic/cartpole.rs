@@ -29,6 +29,36 @@ const THETA_THRESHOLD: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
 /// Cart position beyond which the episode terminates.
 const X_THRESHOLD: f64 = 2.4;
 
+/// One step of Gymnasium's CartPole equations (explicit Euler) under `force`, with the physics
+/// `[gravity, masscart, masspole, length, tau]`; shared with [`crate::safety::SafeCartPole`].
+#[inline]
+pub(crate) fn euler_step(state: [f64; 4], force: f64, physics: [f64; 5]) -> [f64; 4] {
+    let [gravity, masscart, masspole, length, tau] = physics;
+    let total_mass = masspole + masscart;
+    let polemass_length = masspole * length;
+    let [mut x, mut x_dot, mut theta, mut theta_dot] = state;
+    let costheta = theta.cos();
+    let sintheta = theta.sin();
+    let temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
+    let thetaacc =
+        (gravity * sintheta - costheta * temp) / (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
+    let xacc = temp - polemass_length * thetaacc * costheta / total_mass;
+    x += tau * x_dot;
+    x_dot += tau * xacc;
+    theta += tau * theta_dot;
+    theta_dot += tau * thetaacc;
+    [x, x_dot, theta, theta_dot]
+}
+
+/// CartPole's termination: the cart leaves the track or the pole falls past 12°.
+#[inline]
+pub(crate) fn out_of_bounds([x, _, theta, _]: [f64; 4]) -> bool {
+    // Gymnasium's comparison chain, kept literally.
+    #[allow(clippy::manual_range_contains)]
+    let out = x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD;
+    out
+}
+
 /// CartPole-v1. Observation `[x, x_dot, theta, theta_dot]`, actions 0 (push left) and 1 (push right).
 #[derive(Debug, Clone)]
 pub struct CartPole {
@@ -85,24 +115,9 @@ impl Env for CartPole {
         self.phase.check_step()?;
         check_discrete(*action, 2)?;
         let p = &self.params;
-        let total_mass = p.masspole + p.masscart;
-        let polemass_length = p.masspole * p.length;
-        let [mut x, mut x_dot, mut theta, mut theta_dot] = self.state;
         let force = if *action == 1 { p.force_mag } else { -p.force_mag };
-        let costheta = theta.cos();
-        let sintheta = theta.sin();
-        let temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
-        let thetaacc = (p.gravity * sintheta - costheta * temp)
-            / (p.length * (4.0 / 3.0 - p.masspole * (costheta * costheta) / total_mass));
-        let xacc = temp - polemass_length * thetaacc * costheta / total_mass;
-        x += p.tau * x_dot;
-        x_dot += p.tau * xacc;
-        theta += p.tau * theta_dot;
-        theta_dot += p.tau * thetaacc;
-        self.state = [x, x_dot, theta, theta_dot];
-        // Gymnasium's comparison chain, kept literally.
-        #[allow(clippy::manual_range_contains)]
-        let terminated = x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD;
+        self.state = euler_step(self.state, force, [p.gravity, p.masscart, p.masspole, p.length, p.tau]);
+        let terminated = out_of_bounds(self.state);
         self.phase = Phase::after(terminated);
         Ok(Step { obs: self.obs(), reward: 1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })
     }

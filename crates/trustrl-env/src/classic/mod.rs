@@ -88,7 +88,7 @@ pub(crate) fn state_array<const N: usize>(state: &[f64]) -> Result<[f64; N]> {
 }
 
 mod acrobot;
-mod cartpole;
+pub(crate) mod cartpole;
 mod continuous_mountain_car;
 mod mountain_car;
 mod pendulum;

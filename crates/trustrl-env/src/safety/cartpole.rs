@@ -10,6 +10,7 @@
 //!
 //! Cheap on purpose: for fast tests of constrained learners.
 
+use crate::classic::cartpole::{euler_step, out_of_bounds};
 use crate::classic::{reseed, uniform};
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
@@ -102,22 +103,11 @@ impl Env for SafeCartPole {
         self.phase.check_step()?;
         check_finite(action)?;
         let p = &self.params;
-        let total_mass = p.masspole + p.masscart;
-        let polemass_length = p.masspole * p.length;
-        let [mut x, mut x_dot, mut theta, mut theta_dot] = self.state;
         let force = p.force_mag * (action[0].clamp(-1.0, 1.0) as f64);
-        let (sintheta, costheta) = theta.sin_cos();
-        let temp = (force + polemass_length * theta_dot * theta_dot * sintheta) / total_mass;
-        let thetaacc = (p.gravity * sintheta - costheta * temp)
-            / (p.length * (4.0 / 3.0 - p.masspole * costheta * costheta / total_mass));
-        let xacc = temp - polemass_length * thetaacc * costheta / total_mass;
-        x += p.tau * x_dot;
-        x_dot += p.tau * xacc;
-        theta += p.tau * theta_dot;
-        theta_dot += p.tau * thetaacc;
-        self.state = [x, x_dot, theta, theta_dot];
-        let terminated = x.abs() > X_THRESHOLD || theta.abs() > THETA_THRESHOLD;
+        self.state = euler_step(self.state, force, [p.gravity, p.masscart, p.masspole, p.length, p.tau]);
+        let terminated = out_of_bounds(self.state);
         self.phase = Phase::after(terminated);
+        let x = self.state[0];
         let reward = 1.0 + p.position_reward * x / X_THRESHOLD;
         let cost = if self.forbidden(x) { 1.0 } else { 0.0 };
         Ok(Step { obs: self.obs(), reward, cost, terminated, truncated: false, info: Info::default() })

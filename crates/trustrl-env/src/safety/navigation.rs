@@ -97,9 +97,9 @@ impl Env for SafeNavigation {
         self.phase.check_step()?;
         check_finite(action)?;
         let sd = self.params.noise_std;
-        for i in 0..2 {
+        for (i, a) in action.iter().enumerate() {
             let noise = sd * self.normal();
-            self.state[i] += action[i].clamp(-1.0, 1.0) as f64 + noise;
+            self.state[i] += a.clamp(-1.0, 1.0) as f64 + noise;
         }
         let hit = in_wall(self.state[0], self.state[1]);
         self.phase = Phase::after(hit);

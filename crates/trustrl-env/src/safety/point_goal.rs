@@ -316,7 +316,7 @@ impl Env for SafetyPointGoal {
         s
     }
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        if state.len() < 8 || state.len() % 2 != 0 || (state.len() - 8) / 2 > MAX_HAZARDS {
+        if state.len() < 8 || !state.len().is_multiple_of(2) || (state.len() - 8) / 2 > MAX_HAZARDS {
             return Err(EnvError::InvalidState(format!(
                 "expected 8 + 2k values (robot, goal, k <= {MAX_HAZARDS} hazards), got {}",
                 state.len()
