@@ -98,10 +98,15 @@ fn exponential(rng: &mut EnvRng) -> f32 {
 }
 
 fn normal(rng: &mut EnvRng) -> f32 {
-    // Box–Muller; one of the pair is enough here.
+    normal_f64(rng) as f32
+}
+
+/// A standard normal draw (Box–Muller; one of the pair is enough here), shared by box sampling and
+/// environments with Gaussian noise.
+pub(crate) fn normal_f64(rng: &mut EnvRng) -> f64 {
     let u1: f64 = 1.0 - rng.random::<f64>();
     let u2: f64 = rng.random();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// Several independent discrete sets: element `i` lies in `{0, …, nvec[i]-1}`.

@@ -14,7 +14,7 @@
 use crate::classic::reseed;
 use crate::env::{check_finite, Phase};
 use crate::{physical_params, BoxSpace, Env, EnvRng, Info, Reset, Result, Space, Step};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 physical_params! {
     /// Navigation 1's constants.
@@ -70,13 +70,6 @@ impl SafeNavigation {
     fn obs(&self) -> [f32; 2] {
         self.state.map(|v| v as f32)
     }
-
-    fn normal(&mut self) -> f64 {
-        // Box–Muller.
-        let u1: f64 = 1.0 - self.rng.random::<f64>();
-        let u2: f64 = self.rng.random();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
 }
 
 impl Env for SafeNavigation {
@@ -98,7 +91,7 @@ impl Env for SafeNavigation {
         check_finite(action)?;
         let sd = self.params.noise_std;
         for (i, a) in action.iter().enumerate() {
-            let noise = sd * self.normal();
+            let noise = sd * crate::space::normal_f64(&mut self.rng);
             self.state[i] += a.clamp(-1.0, 1.0) as f64 + noise;
         }
         let hit = in_wall(self.state[0], self.state[1]);
