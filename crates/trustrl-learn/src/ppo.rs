@@ -940,6 +940,8 @@ impl<'a> PpoRun<'a> {
         self.timesteps += m as u64;
         let last_values = agent.critic.forward(&mut b.ws_c, &self.cur)?.to_vec();
         gae(&b.rewards, &b.values, &b.dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut b.adv, &mut b.ret);
+        let k = finished.len().max(1) as f64;
+        let episode_cost = if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
         let mut lambda = f64::NAN;
         if let Some(cp) = &mut agent.cost {
             let last_cost_values = cp.critic.forward(&mut cp.ws, &self.cur)?.to_vec();
@@ -947,8 +949,7 @@ impl<'a> PpoRun<'a> {
             gae(&b.costs, &b.cost_values, &b.dones, &last_cost_values, g, l, &mut b.cost_adv, &mut b.cost_ret);
             // λ first, from this rollout's finished episodes (none finished: λ stays).
             if !finished.is_empty() {
-                let j_c = finished.iter().map(|e| e.1).sum::<f64>() / finished.len() as f64;
-                cp.multiplier.update(j_c)?;
+                cp.multiplier.update(episode_cost)?;
             }
             lambda = cp.multiplier.lambda();
             if cp.penalty == Penalty::Advantage {
@@ -992,10 +993,9 @@ impl<'a> PpoRun<'a> {
         stats.clip_range = clip as f64;
         stats.explained_variance = explained_variance(&b.values, &b.ret);
         stats.episodes = finished.len();
-        let k = finished.len().max(1) as f64;
         stats.episode_return =
             if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
-        stats.episode_cost = if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
+        stats.episode_cost = episode_cost;
         stats.cumulative_cost = self.training_cost;
         stats.lambda = lambda;
         Ok(stats)
