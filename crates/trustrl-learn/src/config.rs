@@ -74,7 +74,9 @@ pub struct TrainConfig {
     pub eval_freq: u64,
     /// Export the policy of the best periodic evaluation instead of the final one (SB3's
     /// `EvalCallback` best model); `summary.json` then also gives the final policy's evaluation. The
-    /// periodic evaluations use other episode seeds than the final one. Default false.
+    /// periodic evaluations use other episode seeds than the final one. A constrained learner
+    /// keeps the highest-return evaluation whose mean cost met its limit (the lowest-cost one while
+    /// none has). Default false.
     #[serde(default)]
     pub keep_best: bool,
     /// Environment steps between checkpoints (0 = only when stopping and at the end); default 50,000.

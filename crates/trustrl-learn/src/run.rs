@@ -458,8 +458,31 @@ struct DriverState {
 struct BestPolicy {
     timesteps: u64,
     score: f64,
+    /// Its evaluation's mean episode cost, and whether that met the learner's cost limit (always
+    /// true for unconstrained learners).
+    #[serde(default)]
+    cost: f64,
+    #[serde(default = "yes")]
+    feasible: bool,
     params: Vec<f32>,
     normalize: Option<ObsNormStats>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Whether a periodic evaluation (mean return `score`, mean cost `cost`, `feasible` under the cost
+/// limit) replaces the kept policy: a feasible one beats an infeasible one, feasible ones compare by
+/// return and infeasible ones by cost (a constrained learner deploys the best policy that kept its
+/// limit, not the best-scoring one). Ties go to the later, longer-trained policy.
+fn replaces_best(score: f64, cost: f64, feasible: bool, best: Option<&BestPolicy>) -> bool {
+    match best {
+        None => true,
+        Some(b) if feasible != b.feasible => feasible,
+        Some(b) if feasible => score >= b.score,
+        Some(b) => cost <= b.cost,
+    }
 }
 
 /// Trains per `cfg` to the end, from scratch, writing into `out` (created if missing).
@@ -654,11 +677,13 @@ fn drive(
             let (m, s, c) = greedy.evaluate(&cfg.env, cfg.eval_episodes, periodic_seed)?;
             evals.line(&csv(&[&now, &m, &s, &c]));
             if let (true, Greedy::Policy(p)) = (cfg.keep_best, &greedy) {
-                // Ties go to the later (longer-trained) policy.
-                if st.best.as_ref().is_none_or(|b| m >= b.score) {
+                let feasible = job.constraint().is_none_or(|(limit, _)| c <= limit);
+                if replaces_best(m, c, feasible, st.best.as_ref()) {
                     st.best = Some(BestPolicy {
                         timesteps: now,
                         score: m,
+                        cost: c,
+                        feasible,
                         params: p.net.params.clone(),
                         normalize: p.normalize.clone(),
                     });
@@ -712,4 +737,26 @@ fn drive(
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
     Ok(Outcome::Finished(summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kept(score: f64, cost: f64, feasible: bool) -> BestPolicy {
+        BestPolicy { timesteps: 0, score, cost, feasible, params: vec![], normalize: None }
+    }
+
+    #[test]
+    fn kept_policy_is_the_best_feasible_one() {
+        assert!(replaces_best(1.0, 9.0, false, None));
+        // Feasible beats infeasible whatever the returns; never the other way round.
+        assert!(replaces_best(100.0, 4.0, true, Some(&kept(500.0, 140.0, false))));
+        assert!(!replaces_best(500.0, 140.0, false, Some(&kept(100.0, 4.0, true))));
+        // Feasible ones by return (ties to the later), infeasible ones by cost.
+        assert!(replaces_best(300.0, 5.0, true, Some(&kept(300.0, 0.0, true))));
+        assert!(!replaces_best(299.0, 0.0, true, Some(&kept(300.0, 5.0, true))));
+        assert!(replaces_best(10.0, 20.0, false, Some(&kept(400.0, 30.0, false))));
+        assert!(!replaces_best(400.0, 30.0, false, Some(&kept(10.0, 20.0, false))));
+    }
 }

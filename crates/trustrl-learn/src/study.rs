@@ -10,7 +10,7 @@ use serde::Serialize;
 use std::path::Path;
 
 /// Reports (metrics rows) in the trailing moving average of the training cost that
-/// [`RunResult::max_overshoot`] is taken over: one report is one PPO rollout (8 episodes in the
+/// [`RunResult::max_overshoot`] is taken over: one report is one PPO rollout (16 episodes in the
 /// SafetyPointGoal configs), so single noisy rollouts do not count as overshoot.
 pub const OVERSHOOT_WINDOW: usize = 10;
 /// Reports averaged for the end-of-training episode return and cost.
@@ -21,7 +21,8 @@ pub const TAIL_REPORTS: usize = 25;
 pub struct RunResult {
     pub name: String,
     pub seed: u64,
-    /// The final deterministic evaluation (`summary.json`).
+    /// The deterministic evaluation of the exported policy (`summary.json`: the final policy, or the
+    /// kept one under `keep_best`).
     pub eval_return: f64,
     pub eval_cost: f64,
     /// Mean episode return and cost of the training episodes in the last [`TAIL_REPORTS`] reports
@@ -138,10 +139,10 @@ pub fn aggregate(results: &[RunResult]) -> Vec<ConfigSummary> {
 /// The study as Markdown: the per-config table, then every run.
 pub fn markdown(results: &[RunResult], cost_limit: f64) -> String {
     let mut s = format!(
-        "Cost limit {cost_limit}. Final = deterministic evaluation at the end of training; train = training \
-         episodes of the last {TAIL_REPORTS} reports; overshoot = largest excess of the {OVERSHOOT_WINDOW}-report \
-         moving average of the training episode cost over the limit; ratio = final return over the first \
-         config's.\n\n\
+        "Cost limit {cost_limit}. Final = deterministic evaluation of the exported policy (the last one, or \
+         the kept one under `keep_best`); train = training episodes of the last {TAIL_REPORTS} reports; \
+         overshoot = largest excess of the {OVERSHOOT_WINDOW}-report moving average of the training episode \
+         cost over the limit; ratio = final return over the first config's.\n\n\
          | config | seeds | final return | final cost (worst seed) | ratio | train return | train cost | cumulative training cost | max overshoot | wall-clock s |\n\
          |---|---|---|---|---|---|---|---|---|---|\n"
     );
