@@ -137,7 +137,9 @@ pub struct PidConfig {
     pub kd: f64,
     /// Updates between the cost and the delayed cost of the derivative term; default 10.
     pub d_delay: usize,
-    /// EMA coefficient of the proportional term's violation; default 0.95.
+    /// EMA coefficient of the proportional term's violation (the weight on the previous value:
+    /// `P ← α·P + (1 − α)·Δ`); default 0.95. At 0.95 the P term lags ~20 updates, a large share of a
+    /// run with few multiplier updates (SafetyPointGoal's 250 use 0.8).
     pub delta_p_ema_alpha: f64,
     /// EMA coefficient of the derivative term's cost; default 0.95.
     pub delta_d_ema_alpha: f64,
