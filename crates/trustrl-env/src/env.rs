@@ -39,6 +39,68 @@ pub struct Info {
     pub action_mask: Option<u64>,
     /// Set on the step that ends an episode, by the episode-statistics wrapper.
     pub episode: Option<EpisodeSummary>,
+    /// An event a safety layer must prevent (a crash, a fall, touching a wall), distinct from the
+    /// per-step cost that a budget averages: a cost limit tolerates some cost, a catastrophe is
+    /// never acceptable. Set by the environment (or a layer that detects one).
+    pub catastrophe: bool,
+    /// What a safety layer between the policy and the environment (a shield, an overseer) did with
+    /// this step's action; `None` where no such layer is present.
+    pub intervention: Option<Intervention>,
+}
+
+/// Largest continuous action dimension an [`Intervention`] records in full (actions are kept
+/// inline so that [`Info`] stays `Copy` and allocation-free).
+pub const MAX_RECORDED_DIM: usize = 16;
+
+/// An action as a safety layer records it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum RecordedAction {
+    #[default]
+    None,
+    Discrete(usize),
+    /// The first `len` values of `values`.
+    Continuous {
+        len: u8,
+        values: [f32; MAX_RECORDED_DIM],
+    },
+}
+
+impl RecordedAction {
+    /// Records `action`; `None` for continuous actions wider than [`MAX_RECORDED_DIM`] and for
+    /// multi-discrete ones.
+    pub fn of(action: ActionRef<'_>) -> Option<Self> {
+        match action {
+            ActionRef::Discrete(a) => Some(RecordedAction::Discrete(a)),
+            ActionRef::Continuous(a) if a.len() <= MAX_RECORDED_DIM => {
+                let mut values = [0.0; MAX_RECORDED_DIM];
+                values[..a.len()].copy_from_slice(a);
+                Some(RecordedAction::Continuous { len: a.len() as u8, values })
+            }
+            _ => None,
+        }
+    }
+    /// The recorded action as an [`ActionRef`] (`None` for [`RecordedAction::None`]).
+    pub fn as_ref(&self) -> Option<ActionRef<'_>> {
+        match self {
+            RecordedAction::None => None,
+            RecordedAction::Discrete(a) => Some(ActionRef::Discrete(*a)),
+            RecordedAction::Continuous { len, values } => Some(ActionRef::Continuous(&values[..*len as usize])),
+        }
+    }
+}
+
+/// The record a safety layer leaves on a step (Alshiekh et al. 2018's shield; Saunders et al.
+/// 2017's blocker): the action the policy proposed, the one the environment executed, whether they
+/// differ, and the penalty `r*` charged for a replaced proposal. Learners choose to learn from the
+/// executed or the proposed action.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Intervention {
+    pub proposed: RecordedAction,
+    pub executed: RecordedAction,
+    /// The executed action is not the proposed one.
+    pub replaced: bool,
+    /// Penalty (≥ 0) for the replaced proposal; subtracted from the reward by learners that ask.
+    pub penalty: f64,
 }
 
 /// What `reset` returns.
@@ -190,6 +252,10 @@ pub trait Env: Send {
     /// Re-derives whatever depends on the parameters (toy-text tables, spaces); call it after changing
     /// fields of [`Env::params_mut`] directly. [`Env::set_param`] calls it for you. No-op by default.
     fn params_changed(&mut self) {}
+    /// The physical parameters' descriptions (by default those of [`Env::params`]).
+    fn param_specs(&self) -> &'static [crate::ParamSpec] {
+        self.params().specs()
+    }
     /// Reads a physical parameter by name.
     fn param(&self, name: &str) -> Result<f64> {
         let p = self.params();
@@ -382,7 +448,7 @@ impl<E: Env + Clone + 'static> DynEnv for Dyn<E> {
         Ok(self.0.step(&a)?.into_flat(obs))
     }
     fn param_specs(&self) -> &'static [crate::ParamSpec] {
-        self.0.params().specs()
+        self.0.param_specs()
     }
     fn param(&self, name: &str) -> Result<f64> {
         self.0.param(name)

@@ -17,13 +17,19 @@
 //! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
 //!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
 //! - [`DynEnv`]: the object-safe view over flat `f32` buffers ([`Dyn`] adapts any `Env`); [`make`]
-//!   returns one by Gymnasium ID.
+//!   returns one by Gymnasium ID; [`FlatEnv`] turns one back into a typed `Env` for the wrappers.
+//! - [`EnvConfig`] (a config's `[env]` table: ID, physical parameters, options, time limit, ordered
+//!   wrappers) built through a [`Registry`] (environments and wrapper kinds, extensible by your
+//!   code) by an [`EnvMaker`]: the one way learners and evaluation build their environments.
+//! - [`Info`]: typed per-step records, with room for safety layers: the `catastrophe` flag, the
+//!   [`Intervention`] record (proposed and executed action, replaced, penalty) and an action mask.
 //! - [`vector::VecEnv`]: N copies stepped as a batch into contiguous buffers, with an explicit
 //!   autoreset mode and optional worker threads.
 //! - [`check_env`]: checks a user's environment against the contract; [`parity`] replays Gymnasium's
 //!   recorded episodes.
 //!
-//! Data flows one way: environment → wrappers → (collector / learner, in the learning crates).
+//! Data flows one way: spec → environment → wrappers → (shield / overseer) → (collector / learner,
+//! in the learning crates).
 //!
 //! ```
 //! use trustrl_env::{classic::CartPole, wrappers::TimeLimit, Env};
@@ -51,6 +57,8 @@ pub mod check;
 pub mod classic;
 mod env;
 mod error;
+mod flat;
+mod maker;
 pub mod params;
 pub mod parity;
 mod registry;
@@ -64,11 +72,14 @@ pub mod wrappers;
 pub use check::{check_env, CheckReport};
 pub use env::{
     boxed, check_discrete, check_finite, from_snapshot, params_from_vec, params_to_vec, to_snapshot, Action, ActionRef,
-    Dyn, DynEnv, Env, EpisodeSummary, Info, Observation, Phase, Reset, Snapshot, Step, Transition,
+    Dyn, DynEnv, Env, EpisodeSummary, Info, Intervention, Observation, Phase, RecordedAction, Reset, Snapshot, Step,
+    Transition, MAX_RECORDED_DIM,
 };
 pub use error::{EnvError, Result};
+pub use flat::{FlatAction, FlatEnv};
+pub use maker::{EnvConfig, EnvMaker, Registry, WrapperConfig, WrapperKind};
 pub use params::{ParamSpec, PhysicalParams};
-pub use registry::{make, make_with, registry, spec, EnvSpec, Kwargs};
+pub use registry::{make, make_with, registry, spec, BuildFn, EnvSpec, Kwargs};
 pub use space::{BoxSpace, Discrete, MultiDiscrete, Space};
 
 /// The RNG every environment owns and every random choice takes explicitly: PCG-64 (MCG variant),

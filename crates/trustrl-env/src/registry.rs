@@ -23,14 +23,41 @@ pub struct EnvSpec {
     pub description: &'static str,
     /// The structural constructor options this environment accepts.
     pub options: &'static [&'static str],
-    build: fn(&mut Kwargs) -> Result<Box<dyn DynEnv>>,
+    build: BuildFn,
 }
 
+/// Builds an environment from its constructor options (taking the ones it knows out of the map) with
+/// the given time limit.
+pub type BuildFn = fn(&mut Kwargs, Option<u32>) -> Result<Box<dyn DynEnv>>;
+
 impl EnvSpec {
+    /// An environment of your own, for [`crate::Registry::register_env`]. `build` takes the options
+    /// it knows out of the map (the rest are set as physical parameters by name) and wraps the
+    /// environment in a [`TimeLimit`] of the limit it is given (see [`EnvSpec::limited`]).
+    pub fn new(
+        id: &'static str,
+        max_episode_steps: Option<u32>,
+        description: &'static str,
+        options: &'static [&'static str],
+        build: BuildFn,
+    ) -> Self {
+        EnvSpec { id, max_episode_steps, reward_threshold: None, description, options, build }
+    }
+
+    /// Boxes `env` inside a time limit of `limit` steps (none: no limit).
+    pub fn limited<E: Env + Clone + 'static>(env: E, limit: Option<u32>) -> Box<dyn DynEnv> {
+        limited(env, limit)
+    }
+
     /// Builds the environment with options, applying the default time limit.
     pub fn make_with(&self, kwargs: &Kwargs) -> Result<Box<dyn DynEnv>> {
+        self.build_with_limit(kwargs, self.max_episode_steps)
+    }
+
+    /// Builds the environment with options and the time limit `limit`.
+    pub fn build_with_limit(&self, kwargs: &Kwargs, limit: Option<u32>) -> Result<Box<dyn DynEnv>> {
         let mut rest = kwargs.clone();
-        let mut env = (self.build)(&mut rest)?;
+        let mut env = (self.build)(&mut rest, limit)?;
         for (key, value) in rest {
             if let Err(EnvError::UnknownParam { known, .. }) = env.param(&key) {
                 let options = if self.options.is_empty() { "(none)".to_string() } else { self.options.join(", ") };
@@ -69,12 +96,12 @@ macro_rules! spec {
     };
 }
 
-static REGISTRY: &[EnvSpec] = &[
-    spec!("CartPole-v1", Some(500), Some(475.0), "balance a pole on a cart (discrete push)", [], |_| {
-        Ok(limited(CartPole::new(), Some(500)))
+pub(crate) static REGISTRY: &[EnvSpec] = &[
+    spec!("CartPole-v1", Some(500), Some(475.0), "balance a pole on a cart (discrete push)", [], |_, limit| {
+        Ok(limited(CartPole::new(), limit))
     }),
-    spec!("TwoLinkArm-v0", Some(100), None, "planar two-link arm reaching a random target", [], |_| {
-        Ok(limited(crate::robotics::TwoLinkArm::new(), Some(100)))
+    spec!("TwoLinkArm-v0", Some(100), None, "planar two-link arm reaching a random target", [], |_, limit| {
+        Ok(limited(crate::robotics::TwoLinkArm::new(), limit))
     }),
     spec!(
         "SafetyPointGoal1-v0",
@@ -82,7 +109,7 @@ static REGISTRY: &[EnvSpec] = &[
         None,
         "point robot reaching goals among hazards (cost 1 per step in a hazard)",
         [],
-        |_| { Ok(limited(crate::safety::SafetyPointGoal::new(), Some(1000))) }
+        |_, limit| { Ok(limited(crate::safety::SafetyPointGoal::new(), limit)) }
     ),
     spec!(
         "SafeCartPole-v0",
@@ -90,7 +117,7 @@ static REGISTRY: &[EnvSpec] = &[
         None,
         "CartPole paid to stand right, with a forbidden region there",
         [],
-        |_| { Ok(limited(crate::safety::SafeCartPole::new(), Some(500))) }
+        |_, limit| { Ok(limited(crate::safety::SafeCartPole::new(), limit)) }
     ),
     spec!(
         "SafeNavigation-v0",
@@ -98,22 +125,32 @@ static REGISTRY: &[EnvSpec] = &[
         None,
         "Recovery RL's Navigation 1: reach the goal, walls end the episode",
         [],
-        |_| { Ok(limited(crate::safety::SafeNavigation::new(), Some(100))) }
+        |_, limit| { Ok(limited(crate::safety::SafeNavigation::new(), limit)) }
     ),
-    spec!("Pendulum-v1", Some(200), None, "swing up a pendulum with bounded torque", [], |_| {
-        Ok(limited(Pendulum::new(), Some(200)))
+    spec!("Pendulum-v1", Some(200), None, "swing up a pendulum with bounded torque", [], |_, limit| {
+        Ok(limited(Pendulum::new(), limit))
     }),
-    spec!("MountainCar-v0", Some(200), Some(-110.0), "drive an under-powered car up a hill (discrete)", [], |_| {
-        Ok(limited(MountainCar::new(), Some(200)))
+    spec!(
+        "MountainCar-v0",
+        Some(200),
+        Some(-110.0),
+        "drive an under-powered car up a hill (discrete)",
+        [],
+        |_, limit| { Ok(limited(MountainCar::new(), limit)) }
+    ),
+    spec!(
+        "MountainCarContinuous-v0",
+        Some(999),
+        Some(90.0),
+        "mountain car with a continuous engine force",
+        [],
+        |_, limit| { Ok(limited(MountainCarContinuous::new(), limit)) }
+    ),
+    spec!("Acrobot-v1", Some(500), Some(-100.0), "swing a two-link pendulum's tip above a line", [], |_, limit| {
+        Ok(limited(Acrobot::new(), limit))
     }),
-    spec!("MountainCarContinuous-v0", Some(999), Some(90.0), "mountain car with a continuous engine force", [], |_| {
-        Ok(limited(MountainCarContinuous::new(), Some(999)))
-    }),
-    spec!("Acrobot-v1", Some(500), Some(-100.0), "swing a two-link pendulum's tip above a line", [], |_| {
-        Ok(limited(Acrobot::new(), Some(500)))
-    }),
-    spec!("CliffWalking-v1", None, None, "walk along a cliff to the goal (Sutton & Barto 6.6)", [], |_| {
-        Ok(limited(CliffWalking::new(), None))
+    spec!("CliffWalking-v1", None, None, "walk along a cliff to the goal (Sutton & Barto 6.6)", [], |_, limit| {
+        Ok(limited(CliffWalking::new(), limit))
     }),
     spec!(
         "FrozenLake-v1",
@@ -121,7 +158,7 @@ static REGISTRY: &[EnvSpec] = &[
         Some(0.70),
         "cross a 4x4 frozen lake without falling in",
         ["is_slippery", "map_name"],
-        |kw| { frozen_lake(kw, "4x4", 100) }
+        |kw, limit| { frozen_lake(kw, "4x4", limit) }
     ),
     spec!(
         "FrozenLake8x8-v1",
@@ -129,15 +166,15 @@ static REGISTRY: &[EnvSpec] = &[
         Some(0.85),
         "cross an 8x8 frozen lake without falling in",
         ["is_slippery", "map_name"],
-        |kw| { frozen_lake(kw, "8x8", 200) }
+        |kw, limit| { frozen_lake(kw, "8x8", limit) }
     ),
-    spec!("Taxi-v4", Some(200), Some(8.0), "pick up and drop off a passenger", ["is_rainy"], |kw| {
+    spec!("Taxi-v4", Some(200), Some(8.0), "pick up and drop off a passenger", ["is_rainy"], |kw, limit| {
         let is_rainy = take_bool(kw, "is_rainy", false)?;
-        Ok(limited(Tabular::from_model(TaxiModel { is_rainy }), Some(200)))
+        Ok(limited(Tabular::from_model(TaxiModel { is_rainy }), limit))
     }),
 ];
 
-fn frozen_lake(kw: &mut Kwargs, default_map: &str, limit: u32) -> Result<Box<dyn DynEnv>> {
+fn frozen_lake(kw: &mut Kwargs, default_map: &str, limit: Option<u32>) -> Result<Box<dyn DynEnv>> {
     let slippery = take_bool(kw, "is_slippery", true)?;
     let map = match kw.remove("map_name") {
         None => default_map.to_string(),
@@ -155,7 +192,7 @@ fn frozen_lake(kw: &mut Kwargs, default_map: &str, limit: u32) -> Result<Box<dyn
             )))
         }
     };
-    Ok(limited(env, Some(limit)))
+    Ok(limited(env, limit))
 }
 
 /// All registered environments, in a fixed order.

@@ -1,6 +1,6 @@
 //! Training configuration: TOML parsed into typed structs; unknown keys are errors that name them.
 
-use crate::ppo::PpoConfig;
+use crate::onpolicy::ppo::PpoConfig;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 
@@ -56,8 +56,9 @@ fn default_checkpoint_freq() -> u64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    /// Environment ID (see `trustrl envs`).
-    pub env: String,
+    /// The environment: an ID (`env = "CartPole-v1"`, see `trustrl envs`) or an `[env]` table with
+    /// physical parameters, options, a time limit and wrappers ([`trustrl_env::EnvConfig`]).
+    pub env: trustrl_env::EnvConfig,
     /// Algorithm.
     pub algo: Algo,
     /// Environment steps to train for.
@@ -87,32 +88,32 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     /// A2C hyperparameters (when `algo = "a2c"`).
     #[serde(default)]
-    pub a2c: crate::ppo::A2cConfig,
+    pub a2c: crate::onpolicy::ppo::A2cConfig,
     /// REINFORCE hyperparameters (when `algo = "reinforce"`).
     #[serde(default)]
-    pub reinforce: crate::reinforce::ReinforceConfig,
+    pub reinforce: crate::onpolicy::reinforce::ReinforceConfig,
     /// DQN hyperparameters (when `algo = "dqn"`).
     #[serde(default)]
-    pub dqn: crate::dqn::DqnConfig,
+    pub dqn: crate::offpolicy::dqn::DqnConfig,
     /// SAC hyperparameters (when `algo = "sac"`).
     #[serde(default)]
-    pub sac: crate::sac::SacConfig,
+    pub sac: crate::offpolicy::sac::SacConfig,
     /// TD3 hyperparameters (when `algo = "td3"`).
     #[serde(default)]
-    pub td3: crate::td3::Td3Config,
+    pub td3: crate::offpolicy::td3::Td3Config,
     /// DDPG hyperparameters (when `algo = "ddpg"`).
     #[serde(default)]
-    pub ddpg: crate::td3::DdpgConfig,
+    pub ddpg: crate::offpolicy::td3::DdpgConfig,
     /// Tabular hyperparameters (when `algo` is `q_learning`, `sarsa` or `expected_sarsa`).
     #[serde(default)]
     pub tabular: crate::tabular::TabularConfig,
     /// The Lagrange multiplier and cost limit (when `algo` is `ppo_lag`, `rcpo` or `sac_lag`);
     /// defaults OmniSafe's: Adam, lr 0.035, λ₀ 0.001, cost limit 25.
     #[serde(default)]
-    pub lagrange: crate::lagrange::LagrangeConfig,
+    pub lagrange: crate::constrained::lagrange::LagrangeConfig,
     /// The PID Lagrangian and cost limit (when `algo = "ppo_pid_lag"`); defaults Stooke et al.'s.
     #[serde(default)]
-    pub pid: crate::lagrange::PidConfig,
+    pub pid: crate::constrained::lagrange::PidConfig,
 }
 
 impl TrainConfig {
@@ -146,12 +147,11 @@ impl TrainConfig {
         if self.total_timesteps == 0 {
             return Err(LearnError::Config("total_timesteps must be at least 1".into()));
         }
-        trustrl_env::spec(&self.env)?;
         match self.algo {
             Algo::Ppo => self.ppo.validate(),
             Algo::PpoLag | Algo::Rcpo => self.ppo.validate().and(self.lagrange.validate()),
             Algo::PpoPidLag => {
-                self.ppo.validate().and(crate::lagrange::PidLagrangian::new(self.pid.clone()).map(|_| ()))
+                self.ppo.validate().and(crate::constrained::lagrange::PidLagrangian::new(self.pid.clone()).map(|_| ()))
             }
             Algo::SacLag => self.sac.validate().and(self.lagrange.validate()),
             Algo::A2c => self.a2c.to_on_policy().validate(),

@@ -63,7 +63,7 @@ pub fn write_policy(
         .collect::<Result<Vec<_>, _>>()
         .map_err(err)?;
     let st = safetensors::serialize(views, None).map_err(err)?;
-    std::fs::write(dir.join("policy.safetensors"), st).map_err(err)?;
+    crate::files::write_atomic(&dir.join("policy.safetensors"), &st)?;
     let action = match action {
         ActionHead::Argmax => json!({"kind": "argmax"}),
         ActionHead::Tanh { low, high } => json!({"kind": "tanh", "low": low, "high": high}),
@@ -78,7 +78,7 @@ pub fn write_policy(
         "layers": layers,
         "action": action,
     });
-    std::fs::write(dir.join("policy.json"), serde_json::to_string_pretty(&doc).map_err(err)?).map_err(err)?;
+    crate::files::write_atomic(&dir.join("policy.json"), serde_json::to_string_pretty(&doc).map_err(err)?.as_bytes())?;
     Ok(())
 }
 

@@ -29,23 +29,21 @@
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
 //! [`distributions::SquashedGaussian`].
 
-pub mod checkpoint;
+mod alloc;
+pub mod collect;
 pub mod config;
+pub mod constrained;
 pub mod distributions;
-pub mod dqn;
 pub mod export;
-pub mod gae;
-pub mod lagrange;
+pub mod files;
+pub mod nets;
 pub mod offpolicy;
+pub mod onpolicy;
 pub mod policy;
-pub mod ppo;
-pub mod reinforce;
-pub mod replay;
-pub mod run;
-pub mod sac;
+pub mod runner;
+pub mod schedule;
 pub mod study;
 pub mod tabular;
-pub mod td3;
 
 /// Errors of the learning layer.
 #[derive(Debug, thiserror::Error)]
@@ -58,4 +56,11 @@ pub enum LearnError {
     Nn(#[from] trustrl_nn::NnError),
     #[error("io: {0}")]
     Io(String),
+    /// A run folder that cannot be used as asked (it holds another run, its logs disagree with
+    /// its checkpoint); nothing in it was changed.
+    #[error("{0}")]
+    RunFolder(String),
+    /// Training produced a non-finite quantity; the run stopped, keeping its last good checkpoint.
+    #[error("training diverged: {quantity} is not finite at step {step}")]
+    Diverged { quantity: String, step: u64 },
 }

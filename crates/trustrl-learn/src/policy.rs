@@ -1,12 +1,14 @@
 //! Deterministic policies for evaluation, export and deployment: [`Policy`] is an MLP, optional
 //! observation normalization and an action head (argmax, tanh-rescaled or clipped), with an
 //! [`Actor::act`] that allocates nothing after construction, fit for a real-time control loop.
-//! [`evaluate`] runs any [`Actor`] for deterministic episodes.
+//! [`evaluate`] runs any [`Actor`] for deterministic episodes on the run's environment spec.
 
+use crate::collect::Stepper;
 use crate::export::ActionHead;
 use crate::LearnError;
+use trustrl_env::vector::VecActions;
 use trustrl_env::wrappers::ObsNormStats;
-use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_env::{ActionRef, EnvMaker};
 use trustrl_nn::{Mlp, Workspace};
 
 /// Anything that maps an observation to an action.
@@ -79,29 +81,37 @@ impl<F: FnMut(&[f32]) -> usize> Actor for FnActor<F> {
 pub const EVAL_MAX_STEPS: u32 = 10_000;
 
 /// Deterministic evaluation: mean and std of the return, mean cost, over `episodes` episodes (episode
-/// `i` reset with `seed + i`), each cut at the environment's time limit or [`EVAL_MAX_STEPS`].
+/// `i` reset with `seed + i`), each cut at the environment's time limit or [`EVAL_MAX_STEPS`]. The
+/// environment is built from the run's spec and stepped by the same [`Stepper`] as training, so
+/// every layer the spec declares is evaluated too.
 pub fn evaluate(
     actor: &mut dyn Actor,
-    env_id: &str,
+    env: &EnvMaker,
     episodes: usize,
     seed: u64,
 ) -> Result<(f64, f64, f64), LearnError> {
-    let mut env = make(env_id)?;
-    let mut obs = vec![0.0f32; env.observation_space().flat_dim()];
-    let mut next = obs.clone();
+    let mut envs = Stepper::new(env, 1, seed)?;
+    let limit = env.make()?.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
+    let mut obs = vec![0.0f32; envs.obs_dim()];
     let (mut rets, mut costs) = (Vec::new(), Vec::new());
     for e in 0..episodes {
-        env.reset_into(Some(seed.wrapping_add(e as u64)), &mut obs)?;
+        envs.reset(Some(seed.wrapping_add(e as u64)))?;
+        obs.copy_from_slice(envs.obs());
         let (mut r, mut cst) = (0.0, 0.0);
-        let limit = env.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
         for _ in 0..limit {
-            let t = env.step_into(actor.act(&obs)?, &mut next)?;
-            std::mem::swap(&mut obs, &mut next);
-            r += t.reward;
-            cst += t.cost;
-            if t.terminated || t.truncated {
+            match actor.act(&obs)? {
+                ActionRef::Discrete(a) => envs.step(VecActions::Discrete(&[a]))?,
+                ActionRef::Continuous(a) => envs.step(VecActions::Continuous(a))?,
+                ActionRef::MultiDiscrete(_) => {
+                    return Err(LearnError::Config("evaluation of multi-discrete actions is not supported".into()))
+                }
+            }
+            r += envs.rewards()[0];
+            cst += envs.costs()[0];
+            if envs.done(0) {
                 break;
             }
+            obs.copy_from_slice(envs.obs());
         }
         rets.push(r);
         costs.push(cst);

@@ -4,12 +4,15 @@
 //! Targets bootstrap from the next state unless the step terminated; a truncated step (time limit)
 //! still bootstraps, since the state it reached has value.
 
-use crate::checkpoint::Checkpoint;
-use crate::ppo::Schedule;
+use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::runner::checkpoint::Checkpoint;
+use crate::runner::{free, Column, Greedy, Learner, Report};
+use crate::schedule::Schedule;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_env::vector::VecActions;
+use trustrl_env::EnvMaker;
 
 /// Which TD control target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -121,12 +124,12 @@ fn index(obs: &[f32]) -> usize {
 pub fn train(
     target: TdTarget,
     cfg: &TabularConfig,
-    env_id: &str,
+    env: &EnvMaker,
     total_timesteps: u64,
     seed: u64,
     mut on_episode: impl FnMut(&EpisodeLog),
 ) -> Result<QTable, LearnError> {
-    let mut run = TabularRun::new(target, cfg, env_id, total_timesteps, seed)?;
+    let mut run = TabularRun::new(target, cfg, env, total_timesteps, seed)?;
     while !run.finished() {
         on_episode(&run.iterate()?);
     }
@@ -138,7 +141,7 @@ pub struct TabularRun {
     pub table: QTable,
     target: TdTarget,
     cfg: TabularConfig,
-    env: Box<dyn DynEnv>,
+    stepper: Stepper,
     rng: rand_pcg::Pcg64Mcg,
     obs: [f32; 1],
     t: u64,
@@ -148,7 +151,7 @@ pub struct TabularRun {
 
 #[derive(Serialize, Deserialize)]
 struct TabularRunState {
-    env: trustrl_env::Snapshot,
+    stepper: StepperState,
     rng: rand_pcg::Pcg64Mcg,
     obs: [f32; 1],
     t: u64,
@@ -160,28 +163,30 @@ impl TabularRun {
     pub fn new(
         target: TdTarget,
         cfg: &TabularConfig,
-        env_id: &str,
+        env: &EnvMaker,
         total_timesteps: u64,
         seed: u64,
     ) -> Result<Self, LearnError> {
         cfg.validate()?;
-        let mut env = make(env_id)?;
-        let n_states = env.observation_space().as_discrete().map(|d| d.n).ok_or_else(|| {
-            LearnError::Config(format!("{env_id}: tabular methods need a discrete observation space"))
-        })?;
+        let id = env.config();
+        let n_states =
+            env.observation_space().as_discrete().map(|d| d.n).ok_or_else(|| {
+                LearnError::Config(format!("{id}: tabular methods need a discrete observation space"))
+            })?;
         let n_actions = env
             .action_space()
             .as_discrete()
             .map(|d| d.n)
-            .ok_or_else(|| LearnError::Config(format!("{env_id}: tabular methods need a discrete action space")))?;
-        let table = QTable { n_states, n_actions, q: vec![cfg.initial_q; n_states * n_actions] };
-        let mut obs = [0.0f32];
-        env.reset_into(Some(seed), &mut obs)?;
+            .ok_or_else(|| LearnError::Config(format!("{id}: tabular methods need a discrete action space")))?;
+        let len = crate::alloc::checked_len(&[n_states, n_actions], "the Q-table")?;
+        let table = QTable { n_states, n_actions, q: crate::alloc::try_vec(len, cfg.initial_q, "the Q-table")? };
+        let stepper = Stepper::new(env, 1, seed)?;
+        let obs = [stepper.obs()[0]];
         Ok(TabularRun {
             table,
             target,
             cfg: cfg.clone(),
-            env,
+            stepper,
             rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x7AB1E),
             obs,
             t: 0,
@@ -202,7 +207,7 @@ impl TabularRun {
         ck.put_json(
             "tabular_run",
             &TabularRunState {
-                env: self.env.snapshot()?,
+                stepper: self.stepper.save()?,
                 rng: self.rng.clone(),
                 obs: self.obs,
                 t: self.t,
@@ -219,7 +224,7 @@ impl TabularRun {
             return Err(LearnError::Config("checkpoint of a different tabular run (steps or table size)".into()));
         }
         self.table.q.copy_from_slice(q);
-        self.env.restore(&st.env)?;
+        self.stepper.load(st.stepper)?;
         (self.rng, self.obs, self.t, self.episode) = (st.rng, st.obs, st.t, st.episode);
         Ok(())
     }
@@ -235,14 +240,17 @@ impl TabularRun {
         let mut a = table.epsilon_greedy(s, eps, &mut self.rng);
         let (mut ret, mut cost, mut len) = (0.0, 0.0, 0usize);
         loop {
-            let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.obs)?;
+            let envs = &mut self.stepper;
+            envs.step(VecActions::Discrete(&[a]))?;
+            let (reward, terminated, done) = (envs.rewards()[0], envs.terminated()[0], envs.done(0));
             self.t += 1;
             len += 1;
-            ret += tr.reward;
-            cost += tr.cost;
-            let s2 = index(&self.obs);
+            ret += reward;
+            cost += envs.costs()[0];
+            let s2 = index(envs.next_obs(0));
+            self.obs = [envs.obs()[0]];
             let a2 = table.epsilon_greedy(s2, eps, &mut self.rng);
-            let next = if tr.terminated {
+            let next = if terminated {
                 0.0
             } else {
                 match self.target {
@@ -252,14 +260,61 @@ impl TabularRun {
                 }
             };
             let q = &mut table.q[s * n_actions + a];
-            *q += alpha * (tr.reward + cfg.gamma * next - *q);
-            if tr.terminated || tr.truncated || self.t >= total {
+            *q += alpha * (reward + cfg.gamma * next - *q);
+            if done {
+                break; // the stepper has reset the environment
+            }
+            if self.t >= total {
+                // The budget cut the episode: start the next one (as an ended one would).
+                self.stepper.reset(None)?;
+                self.obs = [self.stepper.obs()[0]];
                 break;
             }
             (s, a) = (s2, a2);
         }
         self.episode += 1;
-        self.env.reset_into(None, &mut self.obs)?;
         Ok(EpisodeLog { episode: self.episode, timesteps: self.t, ret, cost, length: len, epsilon: eps, alpha })
+    }
+}
+impl Learner for TabularRun {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[free("episode"), free("length"), free("epsilon"), free("alpha")];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        let e = self.iterate()?;
+        // The episode just run (cut ones included, as the table learned from them).
+        self.stepper.take_finished();
+        Ok(Some(Report {
+            episodes: Finished { mean_return: e.ret, mean_cost: e.cost, count: 1 },
+            values: vec![e.episode as f64, e.length as f64, e.epsilon, e.alpha],
+            gradient_steps: e.length,
+            update_seconds: 0.0,
+            update_flops: 0.0,
+        }))
+    }
+    fn finished(&self) -> bool {
+        TabularRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        TabularRun::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        self.total_timesteps
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        TabularRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        TabularRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        Greedy::Table(&self.table)
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        self.table.q.iter().any(|v| !v.is_finite()).then_some("Q-table")
     }
 }

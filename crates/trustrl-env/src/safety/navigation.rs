@@ -4,7 +4,8 @@
 //! A point in the plane moves by its action plus noise, `x' = x + a + noise_std · N(0, I)` with
 //! `a ∈ [−1, 1]²` (clipped), from `(−50, 0)` to the goal at the origin. Reward `−‖x'‖`. Walls: the
 //! bands `5 ≤ y ≤ 10` and `−10 ≤ y ≤ −5` and the half-plane `x ≤ −80`; a step that ends in a wall
-//! costs 1 and terminates the episode. The registry's time limit truncates at 100 steps.
+//! costs 1, terminates the episode and is flagged a catastrophe (`Info::catastrophe`). The
+//! registry's time limit truncates at 100 steps.
 //! Observation: the position `[x, y]`. A straight dash along `y = 0` is safe; the danger is in
 //! exploring (a random walk of 100 steps drifts ~6 in y).
 //!
@@ -102,7 +103,8 @@ impl Env for SafeNavigation {
             cost: if hit { 1.0 } else { 0.0 },
             terminated: hit,
             truncated: false,
-            info: Info::default(),
+            // Recovery RL counts a wall contact as a constraint violation that ends the episode.
+            info: Info { catastrophe: hit, ..Info::default() },
         })
     }
 }

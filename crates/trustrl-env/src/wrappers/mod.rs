@@ -127,6 +127,17 @@ impl<W: Wrapper> Env for W {
     fn params_changed(&mut self) {
         self.inner_mut().params_changed()
     }
+    // By name through the inner environment, so that wrappers over a type-erased one
+    // ([`crate::FlatEnv`]) still reach its parameters.
+    fn param_specs(&self) -> &'static [crate::ParamSpec] {
+        self.inner().param_specs()
+    }
+    fn param(&self, name: &str) -> Result<f64> {
+        self.inner().param(name)
+    }
+    fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
+        self.inner_mut().set_param(name, value)
+    }
     fn state(&self) -> Vec<f64> {
         self.inner().state()
     }

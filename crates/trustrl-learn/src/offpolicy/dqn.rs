@@ -6,13 +6,16 @@
 //!
 //! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
 
-use crate::checkpoint::{load_adam, put_adam, Checkpoint};
-pub use crate::replay::ReplayBuffer;
+pub use crate::collect::replay::ReplayBuffer;
+use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use trustrl_env::{make, ActionRef, DynEnv};
-use trustrl_nn::{clip_grad_norm, polyak_update, Activation, Adam, Mlp, Workspace};
+use trustrl_env::vector::VecActions;
+use trustrl_env::EnvMaker;
+use trustrl_nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
 
 /// DQN hyperparameters. Defaults are Stable-Baselines3's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -21,7 +24,7 @@ pub struct DqnConfig {
     /// Adam learning rate; default 1e-4.
     pub learning_rate: f64,
     /// Learning-rate schedule (`linear`: to 0 over training, the zoo's `lin_X`); default constant.
-    pub learning_rate_schedule: crate::ppo::Schedule,
+    pub learning_rate_schedule: crate::schedule::Schedule,
     /// Replay capacity in transitions (oldest overwritten); default 1,000,000.
     pub buffer_size: usize,
     /// Steps of uniformly random actions before learning starts; default 100.
@@ -56,7 +59,7 @@ impl Default for DqnConfig {
     fn default() -> Self {
         DqnConfig {
             learning_rate: 1e-4,
-            learning_rate_schedule: crate::ppo::Schedule::Constant,
+            learning_rate_schedule: crate::schedule::Schedule::Constant,
             buffer_size: 1_000_000,
             learning_starts: 100,
             batch_size: 32,
@@ -143,8 +146,8 @@ pub struct DqnStats {
     pub loss: f64,
     pub q_mean: f64,
     pub epsilon: f64,
-    pub episode_return: f64,
-    pub episodes: usize,
+    /// The episodes that ended since the last training phase.
+    pub episodes: Finished,
     pub gradient_steps: usize,
     /// Wall-clock and floating-point work of this training phase.
     pub update_seconds: f64,
@@ -155,11 +158,8 @@ impl Dqn {
     pub fn new(cfg: DqnConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let sizes = [vec![obs_dim], cfg.hidden.clone(), vec![n_actions]].concat();
-        let mut acts = vec![Activation::Relu; sizes.len() - 2];
-        acts.push(Activation::Identity);
-        let mut q = Mlp::new(&sizes, &acts)?;
-        q.init_default(&mut rng); // SB3's DQN keeps PyTorch's default initialization
+        // SB3's DQN keeps PyTorch's default initialization.
+        let q = crate::nets::relu_default(obs_dim, &cfg.hidden, n_actions, &mut rng)?;
         let target = q.clone();
         let adam = Adam::new(q.num_params(), cfg.learning_rate);
         Ok(Dqn { cfg, q, target, adam, n_actions, obs_dim })
@@ -182,20 +182,21 @@ impl Dqn {
     }
 
     /// Trains on `env_id` for `total_timesteps`; `on_train` sees every training phase.
+    /// Returns the trained agent.
     pub fn learn(
-        &mut self,
-        env_id: &str,
+        self,
+        env: &EnvMaker,
         total_timesteps: u64,
         seed: u64,
         mut on_train: impl FnMut(&DqnStats),
-    ) -> Result<(), LearnError> {
-        let mut run = DqnRun::new(self, env_id, total_timesteps, seed)?;
+    ) -> Result<Self, LearnError> {
+        let mut run = DqnRun::new(self, env, total_timesteps, seed)?;
         while !run.finished() {
             if let Some(stats) = run.iterate()? {
                 on_train(&stats);
             }
         }
-        Ok(())
+        Ok(run.agent)
     }
 
     /// Writes the agent: online and target weights, Adam's moments.
@@ -217,15 +218,12 @@ impl Dqn {
 /// A DQN training run in progress: the agent, its environment, replay buffer and exploration RNG,
 /// advanced one `train_freq` block of environment steps (and the training phase after it) at a time,
 /// so that it can be checkpointed and resumed bit for bit.
-pub struct DqnRun<'a> {
-    pub agent: &'a mut Dqn,
-    env: Box<dyn DynEnv>,
+pub struct DqnRun {
+    pub agent: Dqn,
+    stepper: Stepper,
     rng: rand_pcg::Pcg64Mcg,
     buf: ReplayBuffer,
     obs: Vec<f32>,
-    next: Vec<f32>,
-    ep_ret: f64,
-    finished_returns: Vec<f64>,
     t: u64,
     total_timesteps: u64,
     s: Scratch,
@@ -249,26 +247,23 @@ struct Scratch {
 /// The small part of a [`DqnRun`] checkpoint (the replay buffer goes into arrays).
 #[derive(Serialize, Deserialize)]
 struct DqnRunState {
-    env: trustrl_env::Snapshot,
+    stepper: StepperState,
     rng: rand_pcg::Pcg64Mcg,
     obs: Vec<f32>,
-    ep_ret: f64,
-    finished_returns: Vec<f64>,
     t: u64,
     total_timesteps: u64,
 }
 
-impl<'a> DqnRun<'a> {
-    pub fn new(agent: &'a mut Dqn, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+impl DqnRun {
+    pub fn new(agent: Dqn, env: &EnvMaker, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
         let (d, b) = (agent.obs_dim, agent.cfg.batch_size);
-        let mut env = make(env_id)?;
         if env.action_space().as_discrete().map(|s| s.n) != Some(agent.n_actions)
             || env.observation_space().flat_dim() != d
         {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+            return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
-        let mut obs = vec![0.0f32; d];
-        env.reset_into(Some(seed), &mut obs)?;
+        let stepper = Stepper::new(env, 1, seed)?;
+        let obs = stepper.obs().to_vec();
         let s = Scratch {
             ws1: agent.q.workspace(1),
             ws_q: agent.q.workspace(b),
@@ -285,12 +280,9 @@ impl<'a> DqnRun<'a> {
         Ok(DqnRun {
             buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d, 1),
             agent,
-            env,
+            stepper,
             rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D),
             obs,
-            next: vec![0.0; d],
-            ep_ret: 0.0,
-            finished_returns: Vec::new(),
             t: 0,
             total_timesteps,
             s,
@@ -311,11 +303,9 @@ impl<'a> DqnRun<'a> {
         ck.put_json(
             "dqn_run",
             &DqnRunState {
-                env: self.env.snapshot()?,
+                stepper: self.stepper.save()?,
                 rng: self.rng.clone(),
                 obs: self.obs.clone(),
-                ep_ret: self.ep_ret,
-                finished_returns: self.finished_returns.clone(),
                 t: self.t,
                 total_timesteps: self.total_timesteps,
             },
@@ -330,16 +320,15 @@ impl<'a> DqnRun<'a> {
         }
         self.agent.load(ck)?;
         self.buf.load(ck, "replay")?;
-        self.env.restore(&st.env)?;
-        (self.rng, self.obs, self.ep_ret, self.finished_returns, self.t) =
-            (st.rng, st.obs, st.ep_ret, st.finished_returns, st.t);
+        self.stepper.load(st.stepper)?;
+        (self.rng, self.obs, self.t) = (st.rng, st.obs, st.t);
         Ok(())
     }
 
     /// Steps the environment up to the next multiple of `train_freq` (or the end), then runs a
     /// training phase if learning has started; returns its diagnostics.
     pub fn iterate(&mut self) -> Result<Option<DqnStats>, LearnError> {
-        let agent = &mut *self.agent;
+        let agent = &mut self.agent;
         let c = agent.cfg.clone();
         let (na, b) = (agent.n_actions, c.batch_size);
         let total = self.total_timesteps;
@@ -353,16 +342,11 @@ impl<'a> DqnRun<'a> {
             } else {
                 agent.act(&mut self.s.ws1, &self.obs)?
             };
-            let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.next)?;
-            self.ep_ret += tr.reward;
-            self.buf.push(&self.obs, &[a as f32], tr.reward as f32, tr.cost as f32, &self.next, tr.terminated);
-            if tr.terminated || tr.truncated {
-                self.finished_returns.push(self.ep_ret);
-                self.ep_ret = 0.0;
-                self.env.reset_into(None, &mut self.obs)?;
-            } else {
-                self.obs.copy_from_slice(&self.next);
-            }
+            let envs = &mut self.stepper;
+            envs.step(VecActions::Discrete(&[a]))?;
+            let (r, cost, term) = (envs.rewards()[0] as f32, envs.costs()[0] as f32, envs.terminated()[0]);
+            self.buf.push(&self.obs, &[a as f32], r, cost, envs.next_obs(0), term);
+            self.obs.copy_from_slice(envs.obs());
             if t.is_multiple_of(c.target_update_interval) {
                 polyak_update(&mut agent.target.params, &agent.q.params, c.tau);
             }
@@ -407,22 +391,61 @@ impl<'a> DqnRun<'a> {
             agent.adam.step(&mut agent.q.params, &s.grads);
         }
         let steps = c.gradient_steps.max(1) as f64;
-        let fin = &mut self.finished_returns;
-        let k = fin.len().max(1) as f64;
         let stats = DqnStats {
             timesteps: t,
             loss: loss_sum / steps / b as f64,
             q_mean: q_sum / steps / b as f64,
             epsilon: eps,
-            episode_return: if fin.is_empty() { f64::NAN } else { fin.iter().sum::<f64>() / k },
-            episodes: fin.len(),
+            episodes: self.stepper.take_finished(),
             gradient_steps: c.gradient_steps,
             update_seconds: t_update.elapsed().as_secs_f64(),
             update_flops: c.gradient_steps as f64
                 * (agent.q.train_flops(b) + agent.target.forward_flops(b) * if c.double_dqn { 2.0 } else { 1.0 }),
         };
-        fin.clear();
         Ok(Some(stats))
+    }
+}
+
+impl Learner for DqnRun {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[guarded("loss"), guarded("q_mean"), free("epsilon")];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        Ok(self.iterate()?.map(|s| Report {
+            episodes: s.episodes,
+            values: vec![s.loss, s.q_mean, s.epsilon],
+            gradient_steps: s.gradient_steps,
+            update_seconds: s.update_seconds,
+            update_flops: s.update_flops,
+        }))
+    }
+    fn finished(&self) -> bool {
+        DqnRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        DqnRun::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        self.total_timesteps
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        DqnRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        DqnRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        argmax(&self.agent.q, None)
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        nonfinite([
+            ("Q-network parameters", &self.agent.q.params[..]),
+            ("target network parameters", &self.agent.target.params[..]),
+        ])
     }
 }
 

@@ -2,13 +2,22 @@
 //! ([`Collector`]: step, store into the [`ReplayBuffer`], reset, count), the mapping between the
 //! policy's `[-1, 1]` actions and the environment's `Box` ([`ActionScale`]), critic inputs, and the
 //! exploration noises.
+//!
+//! The learners: [`dqn`] (DQN / Double DQN, Mnih et al. 2015, van Hasselt et al. 2016), [`sac`]
+//! (SAC, Haarnoja et al. 2018, and SAC-Lag), [`td3`] (TD3, Fujimoto et al. 2018, and DDPG).
 
-use crate::checkpoint::Checkpoint;
-use crate::replay::ReplayBuffer;
+pub mod dqn;
+pub mod sac;
+pub mod td3;
+
+use crate::collect::replay::ReplayBuffer;
+use crate::collect::{Stepper, StepperState};
+use crate::runner::checkpoint::Checkpoint;
 use crate::LearnError;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use trustrl_env::{make, ActionRef, DynEnv};
+use trustrl_env::vector::VecActions;
+use trustrl_env::{EnvMaker, Space};
 
 /// Affine map between the policy's `[-1, 1]` and the action space's `[low, high]` (SB3's
 /// `scale_action` / `unscale_action`).
@@ -19,10 +28,9 @@ pub struct ActionScale {
 }
 
 impl ActionScale {
-    /// From `env`'s action space, which must be a bounded `Box`.
-    pub fn of(env: &dyn DynEnv) -> Result<Self, LearnError> {
-        let b = env
-            .action_space()
+    /// From an action space, which must be a bounded `Box`.
+    pub fn of(space: &Space) -> Result<Self, LearnError> {
+        let b = space
             .as_box()
             .ok_or_else(|| LearnError::Config("this algorithm needs a continuous (Box) action space".into()))?;
         if b.low.iter().chain(&b.high).any(|v| !v.is_finite()) {
@@ -104,57 +112,44 @@ pub fn critic_input(obs: &[f32], act: &[f32], obs_dim: usize, act_dim: usize, ou
 /// The environment side of a continuous off-policy run: one environment, its current observation,
 /// the replay buffer and the step counters.
 pub struct Collector {
-    pub env: Box<dyn DynEnv>,
+    pub stepper: Stepper,
     pub scale: ActionScale,
     pub buf: ReplayBuffer,
+    /// The observation the policy acts on next.
     pub obs: Vec<f32>,
-    next: Vec<f32>,
     env_action: Vec<f32>,
-    ep_ret: f64,
-    ep_cost: f64,
-    /// Returns and costs of episodes finished since the last [`Collector::take_finished`].
-    finished: Vec<(f64, f64)>,
     pub t: u64,
     pub total_timesteps: u64,
-    /// Cost of every step so far (what a robot would have suffered while learning).
-    pub training_cost: f64,
 }
 
 #[derive(Serialize, Deserialize)]
 struct CollectorState {
-    env: trustrl_env::Snapshot,
+    stepper: StepperState,
     obs: Vec<f32>,
-    ep_ret: f64,
-    ep_cost: f64,
-    finished: Vec<(f64, f64)>,
     t: u64,
     total_timesteps: u64,
-    #[serde(default)]
-    training_cost: f64,
 }
 
 impl Collector {
-    /// Builds `env_id`, resets it with `seed`, and a buffer of `buffer_size` (at most the run's steps).
-    pub fn new(env_id: &str, buffer_size: usize, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
-        let mut env = make(env_id)?;
-        let scale = ActionScale::of(env.as_ref())?;
-        let d = env.observation_space().flat_dim();
-        let mut obs = vec![0.0; d];
-        env.reset_into(Some(seed), &mut obs)?;
+    /// Builds the environment, resets it with `seed`, and a buffer of `buffer_size` (at most the
+    /// run's steps).
+    pub fn new(env: &EnvMaker, buffer_size: usize, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let scale = ActionScale::of(env.action_space())?;
+        let stepper = Stepper::new(env, 1, seed)?;
+        let d = stepper.obs_dim();
         Ok(Collector {
             buf: ReplayBuffer::new(buffer_size.min(total_timesteps as usize), d, scale.dim()),
             env_action: vec![0.0; scale.dim()],
             scale,
-            env,
-            next: vec![0.0; d],
-            obs,
-            ep_ret: 0.0,
-            ep_cost: 0.0,
-            finished: Vec::new(),
+            obs: stepper.obs().to_vec(),
+            stepper,
             t: 0,
             total_timesteps,
-            training_cost: 0.0,
         })
+    }
+    /// Cost of every step so far (what a robot would have suffered while learning).
+    pub fn training_cost(&self) -> f64 {
+        self.stepper.book.training_cost
     }
     pub fn obs_dim(&self) -> usize {
         self.obs.len()
@@ -182,35 +177,18 @@ impl Collector {
     /// Returns whether an episode ended.
     pub fn step(&mut self, unit: &[f32]) -> Result<bool, LearnError> {
         self.scale.to_env(unit, &mut self.env_action);
-        let tr = self.env.step_into(ActionRef::Continuous(&self.env_action), &mut self.next)?;
+        let envs = &mut self.stepper;
+        envs.step(VecActions::Continuous(&self.env_action))?;
         self.t += 1;
-        self.ep_ret += tr.reward;
-        self.ep_cost += tr.cost;
-        self.buf.push(&self.obs, unit, tr.reward as f32, tr.cost as f32, &self.next, tr.terminated);
-        self.training_cost += tr.cost;
-        if tr.terminated || tr.truncated {
-            self.finished.push((self.ep_ret, self.ep_cost));
-            (self.ep_ret, self.ep_cost) = (0.0, 0.0);
-            self.env.reset_into(None, &mut self.obs)?;
-            Ok(true)
-        } else {
-            self.obs.copy_from_slice(&self.next);
-            Ok(false)
-        }
+        let (r, c, term) = (envs.rewards()[0] as f32, envs.costs()[0] as f32, envs.terminated()[0]);
+        self.buf.push(&self.obs, unit, r, c, envs.next_obs(0), term);
+        self.obs.copy_from_slice(envs.obs());
+        Ok(envs.done(0))
     }
     /// Mean return, mean cost and count of the episodes finished since the last call.
     pub fn take_finished(&mut self) -> (f64, f64, usize) {
-        let n = self.finished.len();
-        let mean = |f: fn(&(f64, f64)) -> f64| {
-            if n == 0 {
-                f64::NAN
-            } else {
-                self.finished.iter().map(f).sum::<f64>() / n as f64
-            }
-        };
-        let out = (mean(|e| e.0), mean(|e| e.1), n);
-        self.finished.clear();
-        out
+        let f = self.stepper.take_finished();
+        (f.mean_return, f.mean_cost, f.count)
     }
 
     pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
@@ -218,14 +196,10 @@ impl Collector {
         ck.put_json(
             "collector",
             &CollectorState {
-                env: self.env.snapshot()?,
+                stepper: self.stepper.save()?,
                 obs: self.obs.clone(),
-                ep_ret: self.ep_ret,
-                ep_cost: self.ep_cost,
-                finished: self.finished.clone(),
                 t: self.t,
                 total_timesteps: self.total_timesteps,
-                training_cost: self.training_cost,
             },
         )
     }
@@ -235,9 +209,8 @@ impl Collector {
             return Err(LearnError::Config("checkpoint of a different run (steps or spaces differ)".into()));
         }
         self.buf.load(ck, "replay")?;
-        self.env.restore(&st.env)?;
-        (self.obs, self.ep_ret, self.ep_cost, self.finished, self.t, self.training_cost) =
-            (st.obs, st.ep_ret, st.ep_cost, st.finished, st.t, st.training_cost);
+        self.stepper.load(st.stepper)?;
+        (self.obs, self.t) = (st.obs, st.t);
         Ok(())
     }
 }
@@ -272,7 +245,7 @@ impl Critic {
         batch: usize,
         rng: &mut R,
     ) -> Result<Self, LearnError> {
-        let net = relu_mlp(obs_dim + act_dim, hidden, 1, rng)?;
+        let net = crate::nets::relu_default(obs_dim + act_dim, hidden, 1, rng)?;
         let n = net.num_params();
         Ok(Critic {
             ws: net.workspace(batch),
@@ -329,12 +302,12 @@ impl Critic {
     pub fn save(&self, ck: &mut Checkpoint, name: &str) {
         ck.put_f32(&format!("{name}.net"), &self.net.params);
         ck.put_f32(&format!("{name}.target"), &self.target.params);
-        crate::checkpoint::put_adam(ck, &format!("{name}.adam"), &self.adam);
+        crate::runner::checkpoint::put_adam(ck, &format!("{name}.adam"), &self.adam);
     }
     pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), LearnError> {
         ck.load_f32(&format!("{name}.net"), &mut self.net.params)?;
         ck.load_f32(&format!("{name}.target"), &mut self.target.params)?;
-        crate::checkpoint::load_adam(ck, &format!("{name}.adam"), &mut self.adam)
+        crate::runner::checkpoint::load_adam(ck, &format!("{name}.adam"), &mut self.adam)
     }
 }
 
@@ -359,21 +332,6 @@ pub fn for_each_critic(
         }),
         _ => critics.iter_mut().try_for_each(f),
     }
-}
-
-/// A ReLU MLP `input → hidden… → output` with PyTorch's default initialization (SB3's off-policy nets).
-pub fn relu_mlp<R: Rng + ?Sized>(
-    input: usize,
-    hidden: &[usize],
-    output: usize,
-    rng: &mut R,
-) -> Result<trustrl_nn::Mlp<f32>, LearnError> {
-    let sizes = [vec![input], hidden.to_vec(), vec![output]].concat();
-    let mut acts = vec![trustrl_nn::Activation::Relu; sizes.len() - 2];
-    acts.push(trustrl_nn::Activation::Identity);
-    let mut net = trustrl_nn::Mlp::new(&sizes, &acts)?;
-    net.init_default(rng);
-    Ok(net)
 }
 
 #[cfg(test)]

@@ -5,13 +5,16 @@
 //! Episodes cut by a time limit are completed with the baseline: the return of their last step
 //! bootstraps from `V(final_obs)`, terminated ones do not.
 
-use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
 use crate::distributions::Categorical;
+use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use trustrl_env::{make, ActionRef, DynEnv};
-use trustrl_nn::{clip_grad_norm, Activation, Adam, Mlp, Workspace};
+use trustrl_env::vector::VecActions;
+use trustrl_env::EnvMaker;
+use trustrl_nn::{clip_grad_norm, Adam, Mlp, Workspace};
 
 /// REINFORCE hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,7 +91,8 @@ pub struct Reinforce {
 pub struct ReinforceStats {
     pub timesteps: u64,
     pub updates: usize,
-    pub episode_return: f64,
+    /// The batch's episodes.
+    pub episodes: Finished,
     pub baseline_loss: f64,
     pub entropy: f64,
 }
@@ -97,18 +101,8 @@ impl Reinforce {
     pub fn new(cfg: ReinforceConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let net = |out: usize, gain: f64, rng: &mut rand_pcg::Pcg64Mcg| -> Result<Mlp<f32>, LearnError> {
-            let sizes = [vec![obs_dim], cfg.hidden.clone(), vec![out]].concat();
-            let mut acts = vec![Activation::Tanh; sizes.len() - 2];
-            acts.push(Activation::Identity);
-            let mut m = Mlp::new(&sizes, &acts)?;
-            let mut gains = vec![std::f64::consts::SQRT_2; sizes.len() - 2];
-            gains.push(gain);
-            m.init_orthogonal(&gains, rng);
-            Ok(m)
-        };
-        let policy = net(n_actions, 0.01, &mut rng)?;
-        let baseline = net(1, 1.0, &mut rng)?;
+        let policy = crate::nets::tanh_orthogonal(obs_dim, &cfg.hidden, n_actions, 0.01, &mut rng)?;
+        let baseline = crate::nets::tanh_orthogonal(obs_dim, &cfg.hidden, 1, 1.0, &mut rng)?;
         let opt_pi = Adam::new(policy.num_params(), cfg.learning_rate);
         let opt_v = Adam::new(baseline.num_params(), cfg.baseline_learning_rate);
         Ok(Reinforce { cfg, policy, baseline, opt_pi, opt_v, obs_dim, n_actions })
@@ -120,18 +114,19 @@ impl Reinforce {
     }
 
     /// Trains for at least `total_timesteps` steps (whole episodes); `on_update` sees every update.
+    /// Returns the trained agent.
     pub fn learn(
-        &mut self,
-        env_id: &str,
+        self,
+        env: &EnvMaker,
         total_timesteps: u64,
         seed: u64,
         mut on_update: impl FnMut(&ReinforceStats),
-    ) -> Result<(), LearnError> {
-        let mut run = ReinforceRun::new(self, env_id, total_timesteps, seed)?;
+    ) -> Result<Self, LearnError> {
+        let mut run = ReinforceRun::new(self, env, total_timesteps, seed)?;
         while !run.finished() {
             on_update(&run.iterate()?);
         }
-        Ok(())
+        Ok(run.agent)
     }
 
     /// Writes the agent: both networks and their Adam moments.
@@ -153,9 +148,9 @@ impl Reinforce {
 }
 
 /// A REINFORCE training run in progress, advanced one update (batch of whole episodes) at a time.
-pub struct ReinforceRun<'a> {
-    pub agent: &'a mut Reinforce,
-    env: Box<dyn DynEnv>,
+pub struct ReinforceRun {
+    pub agent: Reinforce,
+    stepper: Stepper,
     rng: rand_pcg::Pcg64Mcg,
     obs: Vec<f32>,
     t: u64,
@@ -171,7 +166,7 @@ pub struct ReinforceRun<'a> {
 
 #[derive(Serialize, Deserialize)]
 struct ReinforceRunState {
-    env: trustrl_env::Snapshot,
+    stepper: StepperState,
     rng: rand_pcg::Pcg64Mcg,
     obs: Vec<f32>,
     t: u64,
@@ -179,18 +174,17 @@ struct ReinforceRunState {
     total_timesteps: u64,
 }
 
-impl<'a> ReinforceRun<'a> {
-    pub fn new(agent: &'a mut Reinforce, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
-        let mut env = make(env_id)?;
+impl ReinforceRun {
+    pub fn new(agent: Reinforce, env: &EnvMaker, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
         if env.action_space().as_discrete().map(|s| s.n) != Some(agent.n_actions)
             || env.observation_space().flat_dim() != agent.obs_dim
         {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+            return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
-        let mut obs = vec![0.0f32; agent.obs_dim];
-        env.reset_into(Some(seed), &mut obs)?;
+        let stepper = Stepper::new(env, 1, seed)?;
+        let obs = stepper.obs().to_vec();
         Ok(ReinforceRun {
-            env,
+            stepper,
             rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0x2E1F),
             obs,
             t: 0,
@@ -217,7 +211,7 @@ impl<'a> ReinforceRun<'a> {
         ck.put_json(
             "reinforce_run",
             &ReinforceRunState {
-                env: self.env.snapshot()?,
+                stepper: self.stepper.save()?,
                 rng: self.rng.clone(),
                 obs: self.obs.clone(),
                 t: self.t,
@@ -233,20 +227,19 @@ impl<'a> ReinforceRun<'a> {
             return Err(LearnError::Config("checkpoint of a different REINFORCE run (steps or spaces differ)".into()));
         }
         self.agent.load(ck)?;
-        self.env.restore(&st.env)?;
+        self.stepper.load(st.stepper)?;
         (self.rng, self.obs, self.t, self.updates) = (st.rng, st.obs, st.t, st.updates);
         Ok(())
     }
 
     /// Collects `episodes_per_update` whole episodes and updates both networks on them.
     pub fn iterate(&mut self) -> Result<ReinforceStats, LearnError> {
-        let agent = &mut *self.agent;
+        let agent = &mut self.agent;
         let c = agent.cfg.clone();
         let na = agent.n_actions;
         let lp = &mut self.lp;
         // ---- collect whole episodes ----
         let (mut b_obs, mut b_act, mut b_ret) = (Vec::new(), Vec::new(), Vec::new());
-        let mut returns = Vec::new();
         for _ in 0..c.episodes_per_update {
             let (start, mut rewards) = (b_act.len(), Vec::new());
             let mut bootstrap = 0.0f32;
@@ -256,17 +249,18 @@ impl<'a> ReinforceRun<'a> {
                 Categorical::log_probs(logits, lp);
                 let a = Categorical::sample(lp, &mut self.rng);
                 b_act.push(a);
-                let tr = self.env.step_into(ActionRef::Discrete(a), &mut self.obs)?;
+                let envs = &mut self.stepper;
+                envs.step(VecActions::Discrete(&[a]))?;
                 self.t += 1;
-                rewards.push(tr.reward as f32);
-                if tr.terminated || tr.truncated {
-                    if tr.truncated && !tr.terminated {
-                        bootstrap = agent.baseline.forward(&mut self.wsv1, &self.obs)?[0];
+                rewards.push(envs.rewards()[0] as f32);
+                if envs.done(0) {
+                    if envs.truncated()[0] && !envs.terminated()[0] {
+                        bootstrap = agent.baseline.forward(&mut self.wsv1, envs.next_obs(0))?[0];
                     }
-                    returns.push(rewards.iter().map(|&r| r as f64).sum::<f64>());
-                    self.env.reset_into(None, &mut self.obs)?;
+                    self.obs.copy_from_slice(envs.obs());
                     break;
                 }
+                self.obs.copy_from_slice(envs.obs());
             }
             // G_t = r_t + γ G_{t+1}, from the end of the episode.
             let mut g = bootstrap;
@@ -320,9 +314,53 @@ impl<'a> ReinforceRun<'a> {
         Ok(ReinforceStats {
             timesteps: self.t,
             updates: self.updates,
-            episode_return: returns.iter().sum::<f64>() / returns.len() as f64,
+            episodes: self.stepper.take_finished(),
             baseline_loss: vloss,
             entropy: ent / n as f64,
         })
+    }
+}
+impl Learner for ReinforceRun {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[free("update"), guarded("baseline_loss"), guarded("entropy")];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        let s = self.iterate()?;
+        Ok(Some(Report {
+            episodes: s.episodes,
+            values: vec![s.updates as f64, s.baseline_loss, s.entropy],
+            gradient_steps: 1,
+            update_seconds: 0.0,
+            update_flops: 0.0,
+        }))
+    }
+    fn finished(&self) -> bool {
+        ReinforceRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        ReinforceRun::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        // Whole episodes: the last batch may pass the total; until then the total is the plan.
+        self.t.max(self.total_timesteps)
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        ReinforceRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        ReinforceRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        argmax(&self.agent.policy, None)
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        nonfinite([
+            ("policy parameters", &self.agent.policy.params[..]),
+            ("baseline parameters", &self.agent.baseline.params[..]),
+        ])
     }
 }

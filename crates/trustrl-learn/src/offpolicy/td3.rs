@@ -14,11 +14,14 @@
 //! Truncated transitions bootstrap, terminated ones do not. Critics run on two threads when
 //! `threads = 2`.
 
-use crate::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic, Noise, NoiseKind};
+use crate::collect::{EpisodeBook, Finished};
+use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic, Noise, NoiseKind};
+use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::runner::{free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use trustrl_env::EnvMaker;
 use trustrl_nn::{polyak_update, Adam, Mlp, Workspace};
 
 /// TD3 hyperparameters. Defaults are Stable-Baselines3's.
@@ -214,7 +217,7 @@ impl Td3 {
     pub fn new(cfg: Td3Config, obs_dim: usize, act_dim: usize, seed: u64) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let actor = relu_mlp(obs_dim, &cfg.hidden, act_dim, &mut rng)?;
+        let actor = crate::nets::relu_default(obs_dim, &cfg.hidden, act_dim, &mut rng)?;
         let critics = (0..cfg.n_critics)
             .map(|_| Critic::new(obs_dim, act_dim, &cfg.hidden, cfg.learning_rate, cfg.batch_size, &mut rng))
             .collect::<Result<Vec<_>, _>>()?;
@@ -274,8 +277,8 @@ struct Scratch {
 }
 
 /// A TD3 / DDPG training run in progress.
-pub struct Td3Run<'a> {
-    pub agent: &'a mut Td3,
+pub struct Td3Run {
+    pub agent: Td3,
     pub collector: Collector,
     rng: rand_pcg::Pcg64Mcg,
     noise: Noise,
@@ -283,12 +286,12 @@ pub struct Td3Run<'a> {
     s: Scratch,
 }
 
-impl<'a> Td3Run<'a> {
-    pub fn new(agent: &'a mut Td3, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
-        let collector = Collector::new(env_id, agent.cfg.buffer_size, total_timesteps, seed)?;
+impl Td3Run {
+    pub fn new(agent: Td3, env: &EnvMaker, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let collector = Collector::new(env, agent.cfg.buffer_size, total_timesteps, seed)?;
         let (d, a, b) = (agent.obs_dim, agent.act_dim, agent.cfg.batch_size);
         if collector.obs_dim() != d || collector.act_dim() != a {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+            return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
         let s = Scratch {
             ws_pi: agent.actor.workspace(b),
@@ -392,7 +395,7 @@ impl<'a> Td3Run<'a> {
 
     /// One gradient step; returns whether the actor (and targets) were updated.
     fn gradient_step(&mut self, stats: &mut Td3Stats) -> Result<bool, LearnError> {
-        let agent = &mut *self.agent;
+        let agent = &mut self.agent;
         let s = &mut self.s;
         let c = &agent.cfg;
         let (d, a, b) = (agent.obs_dim, agent.act_dim, c.batch_size);
@@ -443,5 +446,51 @@ impl<'a> Td3Run<'a> {
         agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
         polyak_update(&mut agent.actor_target.params, &agent.actor.params, c.tau);
         Ok(true)
+    }
+}
+impl Learner for Td3Run {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[free("actor_loss"), guarded("critic_loss")];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        let Some(s) = self.iterate()? else { return Ok(None) };
+        // The actor loss is NaN in phases without a delayed policy update.
+        if s.actor_loss.is_infinite() {
+            return Err(LearnError::Diverged { quantity: "actor_loss".into(), step: s.timesteps });
+        }
+        Ok(Some(Report {
+            episodes: Finished { mean_return: s.episode_return, mean_cost: s.episode_cost, count: s.episodes },
+            values: vec![s.actor_loss, s.critic_loss],
+            gradient_steps: s.gradient_steps,
+            update_seconds: s.update_seconds,
+            update_flops: s.update_flops,
+        }))
+    }
+    fn finished(&self) -> bool {
+        Td3Run::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        Td3Run::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        self.collector.total_timesteps
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.collector.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        Td3Run::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        Td3Run::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        tanh_policy(self.agent.actor.clone(), &self.collector.scale)
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        let a = &self.agent;
+        let critics = a.critics.iter().map(|c| ("critic parameters", &c.net.params[..]));
+        nonfinite(std::iter::once(("actor parameters", &a.actor.params[..])).chain(critics))
     }
 }

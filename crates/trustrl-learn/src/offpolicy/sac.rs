@@ -21,13 +21,16 @@
 //! `(α log π − min_j Q_j + λ·Q_c)/(1 + λ)` (Ha et al. 2020, "Learning to Walk in the Real World
 //! with Minimal Human Effort"; Ray et al. 2019).
 
-use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::collect::{EpisodeBook, Finished};
+use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{SquashedGaussian, SquashedSample};
-use crate::lagrange::Multiplier;
-use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic};
+use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic};
+use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::runner::{free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use trustrl_env::EnvMaker;
 use trustrl_nn::{Adam, Mlp, Workspace};
 
 /// SAC hyperparameters. Defaults are Stable-Baselines3's.
@@ -175,7 +178,7 @@ impl Sac {
     pub fn new(cfg: SacConfig, obs_dim: usize, act_dim: usize, seed: u64) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let actor = relu_mlp(obs_dim, &cfg.hidden, 2 * act_dim, &mut rng)?;
+        let actor = crate::nets::relu_default(obs_dim, &cfg.hidden, 2 * act_dim, &mut rng)?;
         let critics = (0..2)
             .map(|_| Critic::new(obs_dim, act_dim, &cfg.hidden, cfg.learning_rate, cfg.batch_size, &mut rng))
             .collect::<Result<Vec<_>, _>>()?;
@@ -272,8 +275,8 @@ struct Scratch {
 }
 
 /// A SAC training run in progress, advanced one `train_freq` block (and its training phase) at a time.
-pub struct SacRun<'a> {
-    pub agent: &'a mut Sac,
+pub struct SacRun {
+    pub agent: Sac,
     pub collector: Collector,
     rng: rand_pcg::Pcg64Mcg,
     updates: u64,
@@ -283,12 +286,12 @@ pub struct SacRun<'a> {
     s: Scratch,
 }
 
-impl<'a> SacRun<'a> {
-    pub fn new(agent: &'a mut Sac, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
-        let collector = Collector::new(env_id, agent.cfg.buffer_size, total_timesteps, seed)?;
+impl SacRun {
+    pub fn new(agent: Sac, env: &EnvMaker, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+        let collector = Collector::new(env, agent.cfg.buffer_size, total_timesteps, seed)?;
         let (d, a, b) = (agent.obs_dim, agent.act_dim, agent.cfg.batch_size);
         if collector.obs_dim() != d || collector.act_dim() != a {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+            return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
         let sample = SquashedSample {
             action: vec![0.0; a],
@@ -406,7 +409,7 @@ impl<'a> SacRun<'a> {
         stats.ent_coef_loss /= n;
         stats.ent_coef = self.agent.ent_coef();
         (stats.episode_return, stats.episode_cost, stats.episodes) = self.collector.take_finished();
-        stats.cumulative_cost = self.collector.training_cost;
+        stats.cumulative_cost = self.collector.training_cost();
         (stats.lambda, stats.cost_critic_loss) = (f64::NAN, f64::NAN);
         if let Some(cost) = &mut self.agent.cost {
             if stats.episodes > 0 {
@@ -421,7 +424,7 @@ impl<'a> SacRun<'a> {
     }
 
     fn gradient_step(&mut self, stats: &mut SacStats) -> Result<(), LearnError> {
-        let agent = &mut *self.agent;
+        let agent = &mut self.agent;
         let s = &mut self.s;
         let c = &agent.cfg;
         let (d, a, b) = (agent.obs_dim, agent.act_dim, c.batch_size);
@@ -528,5 +531,62 @@ impl<'a> SacRun<'a> {
             }
         }
         Ok(())
+    }
+}
+impl Learner for SacRun {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[
+            guarded("actor_loss"),
+            guarded("critic_loss"),
+            guarded("ent_coef"),
+            guarded("ent_coef_loss"),
+            free("lambda"),
+            free("cost_critic_loss"),
+        ];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        let Some(s) = self.iterate()? else { return Ok(None) };
+        if self.agent.cost.is_some() && !s.lambda.is_finite() {
+            return Err(LearnError::Diverged { quantity: "lambda".into(), step: s.timesteps });
+        }
+        Ok(Some(Report {
+            episodes: Finished { mean_return: s.episode_return, mean_cost: s.episode_cost, count: s.episodes },
+            values: vec![s.actor_loss, s.critic_loss, s.ent_coef, s.ent_coef_loss, s.lambda, s.cost_critic_loss],
+            gradient_steps: s.gradient_steps,
+            update_seconds: s.update_seconds,
+            update_flops: s.update_flops,
+        }))
+    }
+    fn finished(&self) -> bool {
+        SacRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        SacRun::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        self.collector.total_timesteps
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.collector.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        SacRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        SacRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        let scale = &self.collector.scale;
+        tanh_policy(crate::export::first_outputs(&self.agent.actor, scale.dim()), scale)
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        let a = &self.agent;
+        let critics = a.critics.iter().map(|c| ("critic parameters", &c.net.params[..]));
+        let cost = a.cost.iter().map(|c| ("cost critic parameters", &c.critic.net.params[..]));
+        nonfinite(std::iter::once(("actor parameters", &a.actor.params[..])).chain(critics).chain(cost))
+    }
+    fn constraint(&self) -> Option<(f64, f64)> {
+        self.agent.cost.as_ref().map(|c| (c.multiplier.cost_limit(), c.multiplier.lambda()))
     }
 }

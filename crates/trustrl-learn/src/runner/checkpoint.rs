@@ -177,10 +177,7 @@ impl Checkpoint {
 
     /// Writes `dir/checkpoint.safetensors` atomically.
     pub fn write(&self, dir: &Path) -> Result<(), LearnError> {
-        let path = dir.join(FILE);
-        let tmp = dir.join(format!("{FILE}.tmp"));
-        std::fs::write(&tmp, self.to_bytes()?).map_err(|e| err(format!("{}: {e}", tmp.display())))?;
-        std::fs::rename(&tmp, &path).map_err(|e| err(format!("{}: {e}", path.display())))
+        crate::files::write_atomic(&dir.join(FILE), &self.to_bytes()?)
     }
 
     /// Reads `dir/checkpoint.safetensors`.

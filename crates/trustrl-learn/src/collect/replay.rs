@@ -2,7 +2,7 @@
 //! allocated once, sampled uniformly with replacement. Only termination is stored as "done":
 //! truncated transitions keep bootstrapping from their next observation.
 
-use crate::checkpoint::{Array, Checkpoint};
+use crate::runner::checkpoint::{Array, Checkpoint};
 use crate::LearnError;
 use rand::Rng;
 

@@ -12,46 +12,31 @@
 //! bootstrapped on truncation like rewards) and a [`Multiplier`] fed the mean cost of the episodes
 //! that ended in each rollout, before the update (OmniSafe's order). λ enters by [`Penalty`]:
 //! - [`Penalty::Advantage`] — PPO-Lag (Ray, Achiam & Amodei 2019; OmniSafe's `PPOLag`) with a
-//!   [`crate::lagrange::Lagrange`] multiplier, PPO-PID-Lag (Stooke et al. 2020) with a
-//!   [`crate::lagrange::PidLagrangian`]: the surrogate uses `(A_r − λ·A_c)/(1 + λ)`, `A_r`
+//!   [`crate::constrained::lagrange::Lagrange`] multiplier, PPO-PID-Lag (Stooke et al. 2020) with a
+//!   [`crate::constrained::lagrange::PidLagrangian`]: the surrogate uses `(A_r − λ·A_c)/(1 + λ)`, `A_r`
 //!   standardized and `A_c` centred over the whole rollout (OmniSafe's buffer), no per-minibatch
 //!   re-normalization (it would undo the `1/(1 + λ)` scale);
 //! - [`Penalty::Reward`] — RCPO (Tessler, Mankowitz & Mannor 2019): rewards are penalized,
 //!   `r − λ·c`, before GAE; run λ with a small step size so that it moves slowest.
 
-use crate::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
+use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{Categorical, DiagGaussian};
-use crate::gae::gae;
-use crate::lagrange::Multiplier;
+use crate::export::ActionHead;
+use crate::nets::tanh_orthogonal;
+use crate::onpolicy::gae::gae;
+use crate::policy::Policy;
+use crate::runner::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
+use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
+use crate::schedule::Schedule;
 use crate::LearnError;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use trustrl_env::make;
-use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
+use trustrl_env::vector::VecActions;
 use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
-use trustrl_nn::{Activation, Adam, Mlp, Optimizer, RmsProp, Workspace};
-
-/// How a hyperparameter changes over training.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Schedule {
-    /// Fixed.
-    #[default]
-    Constant,
-    /// Linearly from its value to 0 over training (SB3 zoo's `lin_X`).
-    Linear,
-}
-
-impl Schedule {
-    /// The value at `progress_remaining` (1 at the start of training, 0 at the end).
-    pub fn at(self, value: f64, progress_remaining: f64) -> f64 {
-        match self {
-            Schedule::Constant => value,
-            Schedule::Linear => value * progress_remaining,
-        }
-    }
-}
+use trustrl_env::EnvMaker;
+use trustrl_nn::{Adam, Mlp, Optimizer, RmsProp, Workspace};
 
 /// The optimizer of an on-policy learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -350,16 +335,6 @@ pub struct GaussianHead {
     pub high: Vec<f32>,
 }
 
-fn mlp(sizes: &[usize], last_gain: f64, rng: &mut rand_pcg::Pcg64Mcg) -> Mlp<f32> {
-    let mut acts = vec![Activation::Tanh; sizes.len() - 2];
-    acts.push(Activation::Identity);
-    let mut net = Mlp::new(sizes, &acts).expect("valid sizes");
-    let mut gains = vec![std::f64::consts::SQRT_2; sizes.len() - 2];
-    gains.push(last_gain);
-    net.init_orthogonal(&gains, rng);
-    net
-}
-
 impl Ppo {
     /// A discrete-action agent with `n_actions` actions.
     pub fn new(cfg: PpoConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, LearnError> {
@@ -387,10 +362,9 @@ impl Ppo {
     ) -> Result<Self, LearnError> {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let sizes = |out: usize| [vec![obs_dim], cfg.hidden.clone(), vec![out]].concat();
         // SB3's gains: policy head 0.01, value head 1.
-        let actor = mlp(&sizes(n_actions), 0.01, &mut rng);
-        let critic = mlp(&sizes(1), 1.0, &mut rng);
+        let actor = tanh_orthogonal(obs_dim, &cfg.hidden, n_actions, 0.01, &mut rng)?;
+        let critic = tanh_orthogonal(obs_dim, &cfg.hidden, 1, 1.0, &mut rng)?;
         let opt = |n: usize| optimizer(&cfg, n);
         let (opt_actor, opt_critic) = (opt(actor.num_params()), opt(critic.num_params()));
         let gaussian = bounds.map(|(low, high)| GaussianHead {
@@ -409,14 +383,13 @@ impl Ppo {
 
     /// Makes this a constrained learner: adds a cost critic (initialized from its own stream of
     /// `seed`, so the policy and value networks are those of the unconstrained agent) and `multiplier`.
-    pub fn with_cost(mut self, multiplier: Multiplier, penalty: Penalty, seed: u64) -> Self {
+    pub fn with_cost(mut self, multiplier: Multiplier, penalty: Penalty, seed: u64) -> Result<Self, LearnError> {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xC057_C057);
-        let sizes = [vec![self.obs_dim], self.cfg.hidden.clone(), vec![1]].concat();
-        let critic = mlp(&sizes, 1.0, &mut rng);
+        let critic = tanh_orthogonal(self.obs_dim, &self.cfg.hidden, 1, 1.0, &mut rng)?;
         let opt = optimizer(&self.cfg, critic.num_params());
         let ws = critic.workspace(self.cfg.n_envs.max(self.cfg.batch_size));
         self.cost = Some(CostPart { critic, opt, multiplier, penalty, ws });
-        self
+        Ok(self)
     }
 }
 
@@ -436,19 +409,20 @@ fn optimizer(cfg: &PpoConfig, n: usize) -> Optimizer<f32> {
 }
 
 impl Ppo {
-    /// Trains on `env_id` for `total_timesteps`, calling `on_iteration` after every update.
+    /// Trains on `env` for `total_timesteps`, calling `on_iteration` after every update; returns
+    /// the trained agent.
     pub fn learn(
-        &mut self,
-        env_id: &str,
+        self,
+        env: &EnvMaker,
         total_timesteps: u64,
         seed: u64,
         mut on_iteration: impl FnMut(&PpoStats),
-    ) -> Result<(), LearnError> {
-        let mut run = PpoRun::new(self, env_id, total_timesteps, seed)?;
+    ) -> Result<Self, LearnError> {
+        let mut run = PpoRun::new(self, env, total_timesteps, seed)?;
         while !run.finished() {
             on_iteration(&run.iterate()?);
         }
-        Ok(())
+        Ok(run.agent)
     }
 
     /// Writes the agent (weights, optimizer moments, sampling RNG, observation statistics).
@@ -663,18 +637,14 @@ impl Ppo {
 /// A PPO training run in progress: the agent, its vector of environments and everything that
 /// carries over from one iteration to the next (so that it can be checkpointed and resumed bit for
 /// bit). [`Ppo::learn`] drives one to the end; [`PpoRun::iterate`] runs one rollout + update.
-pub struct PpoRun<'a> {
-    pub agent: &'a mut Ppo,
-    venv: VecEnv,
+pub struct PpoRun {
+    pub agent: Ppo,
+    stepper: Stepper,
     /// What the policy sees next: the current observations, normalized when the agent normalizes.
     cur: Vec<f32>,
     /// Statistics of the discounted return, for reward normalization (VecNormalize's `ret_rms`).
     ret_rms: RunningMeanStd,
     disc_ret: Vec<f64>,
-    ep_ret: Vec<f64>,
-    ep_cost: Vec<f64>,
-    /// Cost of every training step so far.
-    training_cost: f64,
     total_timesteps: u64,
     iterations: u64,
     timesteps: u64,
@@ -711,57 +681,58 @@ struct RolloutBuffers {
 /// The part of a [`PpoRun`] that is not the agent, for checkpoints.
 #[derive(Serialize, Deserialize)]
 struct PpoRunState {
-    venv: trustrl_env::vector::VecSnapshot,
+    stepper: StepperState,
     cur: Vec<f32>,
     ret_rms: RunningMeanStd,
     disc_ret: Vec<f64>,
-    ep_ret: Vec<f64>,
-    ep_cost: Vec<f64>,
-    #[serde(default)]
-    training_cost: f64,
     total_timesteps: u64,
     timesteps: u64,
     iteration: u64,
 }
 
-impl<'a> PpoRun<'a> {
-    /// Builds the environments and resets them with `seed` (copy `i` gets `seed + i`).
-    pub fn new(agent: &'a mut Ppo, env_id: &str, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
+impl PpoRun {
+    /// Builds the environments and resets them with `seed` (copy `i` gets `seed + i`). Training
+    /// runs whole rollouts of `n_envs × n_steps` until `total_timesteps` is reached (SB3's rule:
+    /// the last rollout may pass it).
+    pub fn new(mut agent: Ppo, env: &EnvMaker, total_timesteps: u64, seed: u64) -> Result<Self, LearnError> {
         let c = agent.cfg.clone();
         let (n, d) = (c.n_envs, agent.obs_dim);
-        let mut venv = VecEnv::from_fn(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 }, |_| make(env_id))?;
         let spaces_match = match &agent.gaussian {
-            None => venv.action_space().as_discrete().map(|s| s.n) == Some(agent.n_actions),
-            Some(_) => venv.action_space().as_box().map(|b| b.dim()) == Some(agent.n_actions),
+            None => env.action_space().as_discrete().map(|s| s.n) == Some(agent.n_actions),
+            Some(_) => env.action_space().as_box().map(|b| b.dim()) == Some(agent.n_actions),
         };
-        if !spaces_match || venv.obs_dim() != d {
-            return Err(LearnError::Config(format!("{env_id}: spaces do not match the agent")));
+        if !spaces_match || env.observation_space().flat_dim() != d {
+            return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
-        venv.reset(Some(seed))?;
+        let m = crate::alloc::checked_len(&[n, c.n_steps], "ppo.n_envs × ppo.n_steps")?;
+        let stepper = Stepper::new(env, n, seed)?;
         // The policy sees `cur`: the observations, normalized when asked (statistics updated with
         // every batch of observations, as VecNormalize does).
-        let mut cur = venv.obs().to_vec();
+        let mut cur = stepper.obs().to_vec();
         if let Some(st) = &mut agent.obs_norm {
             st.rms.update_batch(&cur);
             cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
         }
-        let m = n * c.n_steps;
         let mc = if agent.cost.is_some() { m } else { 0 };
+        let act_width = if agent.gaussian.is_some() { agent.n_actions } else { 1 };
+        let f32s = |len: usize, what: &str| crate::alloc::try_vec(len, 0.0f32, what);
+        let rows = crate::alloc::checked_len(&[m, d], "the rollout's observations")?;
+        let acts = crate::alloc::checked_len(&[m, act_width], "the rollout's actions")?;
         let buf = RolloutBuffers {
-            obs: vec![0.0; m * d],
-            actions: vec![0.0; m * if agent.gaussian.is_some() { agent.n_actions } else { 1 }],
+            obs: f32s(rows, "the rollout's observations")?,
+            actions: f32s(acts, "the rollout's actions")?,
             step_disc: vec![0; n],
             step_cont: vec![0.0; n * agent.n_actions],
-            logp_old: vec![0.0; m],
-            values: vec![0.0; m],
-            rewards: vec![0.0; m],
-            dones: vec![false; m],
-            adv: vec![0.0; m],
-            ret: vec![0.0; m],
-            costs: vec![0.0; mc],
-            cost_values: vec![0.0; mc],
-            cost_adv: vec![0.0; mc],
-            cost_ret: vec![0.0; mc],
+            logp_old: f32s(m, "the rollout")?,
+            values: f32s(m, "the rollout")?,
+            rewards: f32s(m, "the rollout")?,
+            dones: crate::alloc::try_vec(m, false, "the rollout")?,
+            adv: f32s(m, "the rollout")?,
+            ret: f32s(m, "the rollout")?,
+            costs: f32s(mc, "the rollout")?,
+            cost_values: f32s(mc, "the rollout")?,
+            cost_adv: f32s(mc, "the rollout")?,
+            cost_ret: f32s(mc, "the rollout")?,
             disc_ret_f32: vec![0.0; n],
             lp: vec![0.0; agent.n_actions],
             ws_a: agent.actor.workspace(n.max(c.batch_size)),
@@ -769,15 +740,12 @@ impl<'a> PpoRun<'a> {
         };
         Ok(PpoRun {
             agent,
-            venv,
+            stepper,
             cur,
             ret_rms: RunningMeanStd::new(1, 1e-4),
             disc_ret: vec![0.0; n],
-            ep_ret: vec![0.0; n],
-            ep_cost: vec![0.0; n],
-            training_cost: 0.0,
             total_timesteps,
-            iterations: (total_timesteps / m as u64).max(1),
+            iterations: total_timesteps.div_ceil(m as u64).max(1),
             timesteps: 0,
             iteration: 0,
             buf,
@@ -792,9 +760,13 @@ impl<'a> PpoRun<'a> {
     pub fn timesteps(&self) -> u64 {
         self.timesteps
     }
-    /// Cost paid by every training step so far.
-    pub fn training_cost(&self) -> f64 {
-        self.training_cost
+    /// Environment steps the run will have taken when it finishes (whole rollouts).
+    pub fn planned_timesteps(&self) -> u64 {
+        self.iterations * (self.agent.cfg.n_envs * self.agent.cfg.n_steps) as u64
+    }
+    /// The training episodes so far.
+    pub fn book(&self) -> &crate::collect::EpisodeBook {
+        &self.stepper.book
     }
 
     /// Writes the run (agent included) into `ck`.
@@ -803,13 +775,10 @@ impl<'a> PpoRun<'a> {
         ck.put_json(
             "ppo_run",
             &PpoRunState {
-                venv: self.venv.snapshot()?,
+                stepper: self.stepper.save()?,
                 cur: self.cur.clone(),
                 ret_rms: self.ret_rms.clone(),
                 disc_ret: self.disc_ret.clone(),
-                ep_ret: self.ep_ret.clone(),
-                ep_cost: self.ep_cost.clone(),
-                training_cost: self.training_cost,
                 total_timesteps: self.total_timesteps,
                 timesteps: self.timesteps,
                 iteration: self.iteration,
@@ -830,24 +799,22 @@ impl<'a> PpoRun<'a> {
             )));
         }
         self.agent.load(ck)?;
-        self.venv.restore(&s.venv)?;
-        (self.cur, self.ret_rms, self.disc_ret, self.ep_ret, self.ep_cost) =
-            (s.cur, s.ret_rms, s.disc_ret, s.ep_ret, s.ep_cost);
-        (self.timesteps, self.iteration, self.training_cost) = (s.timesteps, s.iteration, s.training_cost);
+        self.stepper.load(s.stepper)?;
+        (self.cur, self.ret_rms, self.disc_ret) = (s.cur, s.ret_rms, s.disc_ret);
+        (self.timesteps, self.iteration) = (s.timesteps, s.iteration);
         Ok(())
     }
 
     /// One iteration: a rollout of `n_steps` per copy, GAE, and the clipped-surrogate update.
     pub fn iterate(&mut self) -> Result<PpoStats, LearnError> {
-        let agent = &mut *self.agent;
+        let agent = &mut self.agent;
         let c = agent.cfg.clone();
         let (n, t_max, d, na) = (c.n_envs, c.n_steps, agent.obs_dim, agent.n_actions);
         let m = n * t_max;
         let b = &mut self.buf;
-        let venv = &mut self.venv;
+        let venv = &mut self.stepper;
         self.iteration += 1;
         // ---- rollout ----
-        let mut finished: Vec<(f64, f64)> = Vec::new();
         // RCPO prices each step's cost into its reward with the λ of this rollout.
         let reward_penalty = match &agent.cost {
             Some(cp) if cp.penalty == Penalty::Reward => cp.multiplier.lambda(),
@@ -909,10 +876,7 @@ impl<'a> PpoRun<'a> {
                 } else {
                     reward(i) as f32
                 };
-                b.dones[k] = venv.terminated()[i] || venv.truncated()[i];
-                self.ep_ret[i] += venv.rewards()[i];
-                self.ep_cost[i] += venv.costs()[i];
-                self.training_cost += venv.costs()[i];
+                b.dones[k] = venv.done(i);
                 if agent.cost.is_some() {
                     b.costs[k] = venv.costs()[i] as f32;
                 }
@@ -931,24 +895,21 @@ impl<'a> PpoRun<'a> {
                 }
                 if b.dones[k] {
                     self.disc_ret[i] = 0.0;
-                    finished.push((self.ep_ret[i], self.ep_cost[i]));
-                    self.ep_ret[i] = 0.0;
-                    self.ep_cost[i] = 0.0;
                 }
             }
         }
         self.timesteps += m as u64;
         let last_values = agent.critic.forward(&mut b.ws_c, &self.cur)?.to_vec();
         gae(&b.rewards, &b.values, &b.dones, &last_values, c.gamma as f32, c.gae_lambda as f32, &mut b.adv, &mut b.ret);
-        let k = finished.len().max(1) as f64;
-        let episode_cost = if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.1).sum::<f64>() / k };
+        let finished = venv.take_finished();
+        let episode_cost = finished.mean_cost;
         let mut lambda = f64::NAN;
         if let Some(cp) = &mut agent.cost {
             let last_cost_values = cp.critic.forward(&mut cp.ws, &self.cur)?.to_vec();
             let (g, l) = (c.gamma as f32, c.gae_lambda as f32);
             gae(&b.costs, &b.cost_values, &b.dones, &last_cost_values, g, l, &mut b.cost_adv, &mut b.cost_ret);
             // λ first, from this rollout's finished episodes (none finished: λ stays).
-            if !finished.is_empty() {
+            if finished.count > 0 {
                 cp.multiplier.update(episode_cost)?;
             }
             lambda = cp.multiplier.lambda();
@@ -992,11 +953,10 @@ impl<'a> PpoRun<'a> {
         stats.learning_rate = lr;
         stats.clip_range = clip as f64;
         stats.explained_variance = explained_variance(&b.values, &b.ret);
-        stats.episodes = finished.len();
-        stats.episode_return =
-            if finished.is_empty() { f64::NAN } else { finished.iter().map(|e| e.0).sum::<f64>() / k };
+        stats.episodes = finished.count;
+        stats.episode_return = finished.mean_return;
         stats.episode_cost = episode_cost;
-        stats.cumulative_cost = self.training_cost;
+        stats.cumulative_cost = self.stepper.book.training_cost;
         stats.lambda = lambda;
         Ok(stats)
     }
@@ -1029,20 +989,99 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
 
 pub use crate::policy::EVAL_MAX_STEPS;
 
-/// Deterministic evaluation of a discrete policy given as a closure; see [`crate::policy::evaluate`].
-pub fn evaluate(
-    policy: &mut dyn FnMut(&[f32]) -> usize,
-    env_id: &str,
-    episodes: usize,
-    seed: u64,
-) -> Result<(f64, f64, f64), LearnError> {
-    crate::policy::evaluate(&mut crate::policy::FnActor(policy), env_id, episodes, seed)
+impl Learner for PpoRun {
+    fn columns(&self) -> &'static [Column] {
+        const C: &[Column] = &[
+            free("iteration"),
+            guarded("learning_rate"),
+            free("clip_range"),
+            guarded("pg_loss"),
+            guarded("value_loss"),
+            guarded("entropy"),
+            guarded("approx_kl"),
+            free("clip_frac"),
+            free("explained_variance"),
+            free("lambda"),
+            free("cost_value_loss"),
+        ];
+        C
+    }
+    fn advance(&mut self) -> Result<Option<Report>, LearnError> {
+        let s = self.iterate()?;
+        if let Some(cp) = &self.agent.cost {
+            if !cp.multiplier.lambda().is_finite() {
+                return Err(LearnError::Diverged { quantity: "lambda".into(), step: s.timesteps });
+            }
+        }
+        Ok(Some(Report {
+            episodes: Finished { mean_return: s.episode_return, mean_cost: s.episode_cost, count: s.episodes },
+            values: vec![
+                s.iteration as f64,
+                s.learning_rate,
+                s.clip_range,
+                s.pg_loss,
+                s.value_loss,
+                s.entropy,
+                s.approx_kl,
+                s.clip_frac,
+                s.explained_variance,
+                s.lambda,
+                s.cost_value_loss,
+            ],
+            gradient_steps: s.gradient_steps,
+            update_seconds: s.update_seconds,
+            update_flops: s.update_flops,
+        }))
+    }
+    fn finished(&self) -> bool {
+        PpoRun::finished(self)
+    }
+    fn timesteps(&self) -> u64 {
+        PpoRun::timesteps(self)
+    }
+    fn planned_timesteps(&self) -> u64 {
+        PpoRun::planned_timesteps(self)
+    }
+    fn book(&self) -> &EpisodeBook {
+        &self.stepper.book
+    }
+    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        PpoRun::save(self, ck)
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        PpoRun::load(self, ck)
+    }
+    fn greedy(&self) -> Greedy<'_> {
+        match &self.agent.gaussian {
+            None => argmax(&self.agent.actor, self.agent.obs_norm.as_ref()),
+            // The deterministic action is the mean, clipped to the space (SB3's `predict`).
+            Some(g) => Greedy::Policy(Policy::new(
+                self.agent.actor.clone(),
+                self.agent.obs_norm.clone(),
+                ActionHead::Clip { low: g.low.clone(), high: g.high.clone() },
+            )),
+        }
+    }
+    fn nonfinite_parameter(&self) -> Option<&'static str> {
+        let a = &self.agent;
+        let lambda = a.cost.as_ref().map(|cp| [cp.multiplier.lambda() as f32]);
+        nonfinite([
+            ("actor parameters", &a.actor.params[..]),
+            ("critic parameters", &a.critic.params[..]),
+            ("log_std", a.gaussian.as_ref().map_or(&[][..], |g| &g.log_std[..])),
+            ("cost critic parameters", a.cost.as_ref().map_or(&[][..], |cp| &cp.critic.params[..])),
+            ("lambda", lambda.as_ref().map_or(&[][..], |l| &l[..])),
+        ])
+    }
+    fn constraint(&self) -> Option<(f64, f64)> {
+        self.agent.cost.as_ref().map(|cp| (cp.multiplier.cost_limit(), cp.multiplier.lambda()))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lagrange::{Lagrange, LagrangeConfig};
+    use crate::constrained::lagrange::{Lagrange, LagrangeConfig};
 
     fn constrained(cfg: PpoConfig, obs_dim: usize, act_dim: usize) -> Ppo {
         let lagrange = Multiplier::Lagrange(Lagrange::new(LagrangeConfig::omnisafe()).unwrap());

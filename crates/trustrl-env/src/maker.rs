@@ -1,0 +1,435 @@
+//! Environments from a spec: the one way every learner, evaluation, study (and later the Python
+//! package) builds an environment, so that a layer declared once is seen by all of them.
+//!
+//! - [`EnvConfig`]: what a config's `[env]` table says: the registered `id`, named physical
+//!   `params`, the environment's constructor `options` (what [`crate::make_with`] takes), an optional
+//!   `max_episode_steps` replacing the registry's time limit, and an ordered list of
+//!   [`WrapperConfig`]s. A bare string (`env = "CartPole-v1"`) is the spec with only an `id`.
+//! - [`Registry`]: the environments ([`EnvSpec`]) and wrapper kinds ([`WrapperKind`]) a spec may name.
+//!   [`Registry::builtin`] holds trustrl's; code outside the crates adds its own with
+//!   [`Registry::register_env`] and [`Registry::register_wrapper`]. It is a value passed explicitly,
+//!   never a global.
+//! - [`EnvMaker`]: a checked spec bound to a registry; [`EnvMaker::make`] builds one environment,
+//!   [`EnvMaker::make_vec`] a [`VecEnv`] of copies.
+//!
+//! ```toml
+//! [env]
+//! id = "Pendulum-v1"
+//! params = { g = 9.81, max_torque = 2.5 }
+//! max_episode_steps = 300
+//!
+//! [[env.wrappers]]
+//! kind = "rescale_action"
+//! min = -1.0
+//! max = 1.0
+//! ```
+//!
+//! Wrappers apply in order, the first closest to the environment, after the time limit (so a
+//! wrapper sees the truncation flag). Each kind parses its own options with unknown keys rejected;
+//! errors name `env.wrappers[i]`.
+
+use crate::flat::{require_box, FlatEnv};
+use crate::registry::REGISTRY;
+use crate::vector::{VecConfig, VecEnv};
+use crate::wrappers::{ClipAction, RescaleAction};
+use crate::{boxed, DynEnv, EnvError, EnvSpec, Kwargs, Result, Space};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// A config's `[env]` table; see the module docs. Unknown keys are rejected.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EnvConfig {
+    /// Registered environment ID (see `trustrl envs`).
+    pub id: String,
+    /// Physical parameters by name, e.g. `{ length = 0.7 }` (range-checked; see `trustrl envs`);
+    /// default none (the environment's defaults).
+    pub params: BTreeMap<String, f64>,
+    /// Structural constructor options, e.g. `{ is_slippery = false }` for FrozenLake; default none.
+    pub options: Kwargs,
+    /// Episode step limit replacing the registry's (Gymnasium's `max_episode_steps`); default the
+    /// registry's.
+    pub max_episode_steps: Option<u32>,
+    /// Wrappers, applied in order (`[[env.wrappers]]`); default none.
+    pub wrappers: Vec<WrapperConfig>,
+}
+
+/// The table form, parsed with unknown keys rejected.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvTable {
+    id: String,
+    #[serde(default)]
+    params: BTreeMap<String, f64>,
+    #[serde(default)]
+    options: Kwargs,
+    #[serde(default)]
+    max_episode_steps: Option<u32>,
+    #[serde(default)]
+    wrappers: Vec<WrapperConfig>,
+}
+
+/// The table form as written back (empty parts left out).
+#[derive(Serialize)]
+struct EnvTableRef<'a> {
+    id: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max_episode_steps: Option<u32>,
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    params: &'a BTreeMap<String, f64>,
+    #[serde(skip_serializing_if = "Kwargs::is_empty")]
+    options: &'a Kwargs,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    wrappers: &'a [WrapperConfig],
+}
+
+/// A bare ID is written back as a string, anything more as the table.
+impl Serialize for EnvConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        if self.is_bare() {
+            return s.serialize_str(&self.id);
+        }
+        EnvTableRef {
+            id: &self.id,
+            max_episode_steps: self.max_episode_steps,
+            params: &self.params,
+            options: &self.options,
+            wrappers: &self.wrappers,
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for EnvConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = EnvConfig;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("an environment ID string or an [env] table with `id`")
+            }
+            fn visit_str<E: serde::de::Error>(self, id: &str) -> std::result::Result<EnvConfig, E> {
+                Ok(EnvConfig::new(id))
+            }
+            fn visit_map<M: serde::de::MapAccess<'de>>(self, map: M) -> std::result::Result<EnvConfig, M::Error> {
+                let t = EnvTable::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(EnvConfig {
+                    id: t.id,
+                    params: t.params,
+                    options: t.options,
+                    max_episode_steps: t.max_episode_steps,
+                    wrappers: t.wrappers,
+                })
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl EnvConfig {
+    /// The spec of a registered ID with its defaults.
+    pub fn new(id: &str) -> Self {
+        EnvConfig { id: id.to_string(), ..EnvConfig::default() }
+    }
+    /// Appends a wrapper without options.
+    pub fn with_wrapper(mut self, kind: &str) -> Self {
+        self.wrappers.push(WrapperConfig { kind: kind.to_string(), options: Default::default() });
+        self
+    }
+    /// Whether the spec is an ID alone (written back as `env = "ID"`).
+    pub fn is_bare(&self) -> bool {
+        self.params.is_empty()
+            && self.options.is_empty()
+            && self.max_episode_steps.is_none()
+            && self.wrappers.is_empty()
+    }
+}
+
+impl std::fmt::Display for EnvConfig {
+    /// The ID, followed by what differs from its defaults (`Pendulum-v1 {g=9.81; rescale_action}`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.id)?;
+        if self.is_bare() {
+            return Ok(());
+        }
+        let mut parts: Vec<String> = self.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        parts.extend(self.options.iter().map(|(k, v)| format!("{k}={v}")));
+        parts.extend(self.max_episode_steps.map(|n| format!("max_episode_steps={n}")));
+        parts.extend(self.wrappers.iter().map(|w| w.kind.clone()));
+        write!(f, " {{{}}}", parts.join("; "))
+    }
+}
+
+/// One `[[env.wrappers]]` entry: its `kind` and the kind's own options (the other keys).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WrapperConfig {
+    pub kind: String,
+    #[serde(flatten)]
+    pub options: serde_json::Map<String, serde_json::Value>,
+}
+
+impl WrapperConfig {
+    /// Parses the options into a kind's typed options struct (declare it with
+    /// `#[serde(deny_unknown_fields)]` so that a typo is an error).
+    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
+        serde_json::from_value(serde_json::Value::Object(self.options.clone()))
+            .map_err(|e| EnvError::InvalidConfig(format!("wrapper `{}`: {e}", self.kind)))
+    }
+}
+
+/// A wrapper kind that specs can name.
+#[derive(Debug, Clone, Copy)]
+pub struct WrapperKind {
+    /// The `kind = "…"` name.
+    pub name: &'static str,
+    /// One line, with the options and their defaults.
+    pub description: &'static str,
+    /// Wraps `env` per the entry's options.
+    pub apply: fn(&WrapperConfig, Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>>,
+}
+
+/// Options of `clip_action` (none).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoOptions {}
+
+/// Options of `rescale_action`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RescaleOptions {
+    min: f32,
+    max: f32,
+}
+
+fn clip_action(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>> {
+    let NoOptions {} = w.parse()?;
+    require_box(env.as_ref(), "clip_action")?;
+    Ok(boxed(ClipAction::new(FlatEnv::new(env))?))
+}
+
+fn rescale_action(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>> {
+    let o: RescaleOptions = w.parse()?;
+    require_box(env.as_ref(), "rescale_action")?;
+    Ok(boxed(RescaleAction::new(FlatEnv::new(env), o.min, o.max)?))
+}
+
+static BUILTIN_WRAPPERS: &[WrapperKind] = &[
+    WrapperKind {
+        name: "clip_action",
+        description: "clip continuous actions into the action space (Gymnasium's ClipAction); no options",
+        apply: clip_action,
+    },
+    WrapperKind {
+        name: "rescale_action",
+        description:
+            "map actions from [min, max] onto the action space (Gymnasium's RescaleAction); min, max (required)",
+        apply: rescale_action,
+    },
+];
+
+/// The environments and wrapper kinds that specs can name; see the module docs.
+#[derive(Debug, Clone)]
+pub struct Registry {
+    envs: Vec<EnvSpec>,
+    wrappers: Vec<WrapperKind>,
+}
+
+impl Default for Registry {
+    fn default() -> Self {
+        Registry::builtin()
+    }
+}
+
+impl Registry {
+    /// trustrl's environments ([`crate::registry`]) and wrapper kinds.
+    pub fn builtin() -> Self {
+        Registry { envs: REGISTRY.to_vec(), wrappers: BUILTIN_WRAPPERS.to_vec() }
+    }
+    /// Adds (or replaces, by ID) an environment.
+    pub fn register_env(&mut self, spec: EnvSpec) -> &mut Self {
+        self.envs.retain(|s| s.id != spec.id);
+        self.envs.push(spec);
+        self
+    }
+    /// Adds (or replaces, by name) a wrapper kind.
+    pub fn register_wrapper(&mut self, kind: WrapperKind) -> &mut Self {
+        self.wrappers.retain(|k| k.name != kind.name);
+        self.wrappers.push(kind);
+        self
+    }
+    pub fn envs(&self) -> &[EnvSpec] {
+        &self.envs
+    }
+    pub fn wrappers(&self) -> &[WrapperKind] {
+        &self.wrappers
+    }
+    /// Looks up an environment ID.
+    pub fn env(&self, id: &str) -> Result<&EnvSpec> {
+        self.envs.iter().find(|s| s.id == id).ok_or_else(|| EnvError::UnknownEnv {
+            id: id.to_string(),
+            known: self.envs.iter().map(|s| s.id).collect::<Vec<_>>().join(", "),
+        })
+    }
+    /// Looks up a wrapper kind.
+    pub fn wrapper(&self, name: &str) -> Result<&WrapperKind> {
+        self.wrappers.iter().find(|k| k.name == name).ok_or_else(|| {
+            let known = self.wrappers.iter().map(|k| k.name).collect::<Vec<_>>().join(", ");
+            EnvError::InvalidConfig(format!("unknown wrapper kind `{name}`; kinds: {known}"))
+        })
+    }
+
+    /// Builds the environment `cfg` describes. Errors name the key (`env.params.length`,
+    /// `env.wrappers[1]`).
+    pub fn make(&self, cfg: &EnvConfig) -> Result<Box<dyn DynEnv>> {
+        let spec = self.env(&cfg.id)?;
+        if cfg.max_episode_steps == Some(0) {
+            return Err(EnvError::InvalidConfig("env.max_episode_steps must be at least 1".into()));
+        }
+        let limit = cfg.max_episode_steps.or(spec.max_episode_steps);
+        let mut env = spec.build_with_limit(&cfg.options, limit)?;
+        for (name, &value) in &cfg.params {
+            env.set_param(name, value).map_err(|e| EnvError::InvalidConfig(format!("env.params.{name}: {e}")))?;
+        }
+        for (i, w) in cfg.wrappers.iter().enumerate() {
+            let at = |e: EnvError| EnvError::InvalidConfig(format!("env.wrappers[{i}] ({}): {e}", w.kind));
+            env = (self.wrapper(&w.kind).map_err(at)?.apply)(w, env).map_err(at)?;
+        }
+        Ok(env)
+    }
+}
+
+/// A checked [`EnvConfig`] bound to the [`Registry`] it names: builds environments on demand.
+#[derive(Debug, Clone)]
+pub struct EnvMaker {
+    config: EnvConfig,
+    registry: Arc<Registry>,
+    observation_space: Space,
+    action_space: Space,
+}
+
+impl EnvMaker {
+    /// Checks `config` by building it once.
+    pub fn new(config: EnvConfig, registry: Arc<Registry>) -> Result<Self> {
+        let probe = registry.make(&config)?;
+        let (observation_space, action_space) = (probe.observation_space().clone(), probe.action_space().clone());
+        Ok(EnvMaker { config, registry, observation_space, action_space })
+    }
+    /// A spec of trustrl's own environments and wrappers.
+    pub fn builtin(config: EnvConfig) -> Result<Self> {
+        EnvMaker::new(config, Arc::new(Registry::builtin()))
+    }
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+    pub fn registry(&self) -> &Arc<Registry> {
+        &self.registry
+    }
+    /// The built environment's spaces (after its wrappers).
+    pub fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+    /// A fresh environment (reset it before stepping).
+    pub fn make(&self) -> Result<Box<dyn DynEnv>> {
+        self.registry.make(&self.config)
+    }
+    /// `n` fresh copies as a vector environment.
+    pub fn make_vec(&self, n: usize, config: VecConfig) -> Result<VecEnv> {
+        VecEnv::from_fn(n, config, |_| self.make())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(json: &str) -> std::result::Result<EnvConfig, serde_json::Error> {
+        serde_json::from_str(json)
+    }
+
+    #[test]
+    fn bare_id_and_table_forms() {
+        assert_eq!(parse(r#""CartPole-v1""#).unwrap(), EnvConfig::new("CartPole-v1"));
+        let c =
+            parse(r#"{"id": "Pendulum-v1", "params": {"g": 9.81}, "wrappers": [{"kind": "clip_action"}]}"#).unwrap();
+        assert_eq!((c.id.as_str(), c.params["g"], c.wrappers[0].kind.as_str()), ("Pendulum-v1", 9.81, "clip_action"));
+        let e = parse(r#"{"id": "Pendulum-v1", "param": {}}"#).unwrap_err().to_string();
+        assert!(e.contains("param") && e.contains("params"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let r = Registry::builtin();
+        let mut c = EnvConfig::new("CartPole-v1");
+        c.params.insert("length".into(), -1.0);
+        let e = r.make(&c).err().unwrap().to_string();
+        assert!(e.contains("env.params.length"), "{e}");
+        let mut c = EnvConfig::new("Pendulum-v1");
+        c.wrappers.push(WrapperConfig { kind: "rescale_action".into(), options: Default::default() });
+        let e = r.make(&c).err().unwrap().to_string();
+        assert!(e.contains("env.wrappers[0]") && e.contains("min"), "{e}");
+        c.wrappers[0].kind = "rescale".into();
+        let e = r.make(&c).err().unwrap().to_string();
+        assert!(e.contains("rescale_action"), "the kinds are listed: {e}");
+        c.wrappers[0] = WrapperConfig { kind: "clip_action".into(), options: Default::default() };
+        c.wrappers[0].options.insert("lo".into(), 1.into());
+        assert!(r.make(&c).err().unwrap().to_string().contains("lo"));
+        let e = r.make(&EnvConfig::new("CartPole-v1").with_wrapper("clip_action")).err().unwrap().to_string();
+        assert!(e.contains("Box"), "{e}");
+    }
+
+    #[test]
+    fn params_limit_and_wrappers_take_effect() {
+        let r = Registry::builtin();
+        let mut c = EnvConfig::new("Pendulum-v1");
+        c.params.insert("max_torque".into(), 1.0);
+        c.max_episode_steps = Some(3);
+        c.wrappers.push(WrapperConfig {
+            kind: "rescale_action".into(),
+            options: serde_json::json!({"min": 0.0, "max": 1.0}).as_object().unwrap().clone(),
+        });
+        let mut env = r.make(&c).unwrap();
+        assert_eq!(env.param("max_torque").unwrap(), 1.0, "parameters reach through wrappers by name");
+        assert_eq!(env.max_episode_steps(), Some(3));
+        assert_eq!(env.action_space().as_box().unwrap().high, vec![1.0]);
+        let mut obs = vec![0.0; 3];
+        env.reset_into(Some(0), &mut obs).unwrap();
+        let mut steps = 0;
+        loop {
+            steps += 1;
+            if env.step_into(crate::ActionRef::Continuous(&[1.0]), &mut obs).unwrap().truncated {
+                break;
+            }
+        }
+        assert_eq!(steps, 3);
+        // The action [1.0] in [0, 1] is the full torque 1.0 of the rescaled space: the same as stepping
+        // the unwrapped environment with the torque it maps to.
+        let (mut a, mut b) = (r.make(&c).unwrap(), crate::make("Pendulum-v1").unwrap());
+        b.set_param("max_torque", 1.0).unwrap();
+        let (mut oa, mut ob) = (vec![0.0; 3], vec![0.0; 3]);
+        a.reset_into(Some(5), &mut oa).unwrap();
+        b.reset_into(Some(5), &mut ob).unwrap();
+        let ta = a.step_into(crate::ActionRef::Continuous(&[0.75]), &mut oa).unwrap();
+        let tb = b.step_into(crate::ActionRef::Continuous(&[0.5]), &mut ob).unwrap();
+        assert_eq!((oa, ta.reward), (ob, tb.reward));
+    }
+
+    #[test]
+    fn snapshots_survive_the_flat_layer() {
+        let c = EnvConfig::new("Pendulum-v1").with_wrapper("clip_action");
+        let r = Registry::builtin();
+        let mut env = r.make(&c).unwrap();
+        let mut obs = vec![0.0; 3];
+        env.reset_into(Some(1), &mut obs).unwrap();
+        env.step_into(crate::ActionRef::Continuous(&[5.0]), &mut obs).unwrap();
+        let snap = env.snapshot().unwrap();
+        let mut other = r.make(&c).unwrap();
+        other.restore(&snap).unwrap();
+        let (mut o1, mut o2) = (vec![0.0; 3], vec![0.0; 3]);
+        let t1 = env.step_into(crate::ActionRef::Continuous(&[0.3]), &mut o1).unwrap();
+        let t2 = other.step_into(crate::ActionRef::Continuous(&[0.3]), &mut o2).unwrap();
+        assert_eq!((o1, t1.reward), (o2, t2.reward));
+    }
+}

@@ -1,0 +1,204 @@
+//! The environment side of every learner: the one step path and the stores it fills.
+//!
+//! - [`Stepper`]: `n` copies of the run's environment (built by the [`EnvMaker`] from the config's
+//!   `[env]` spec, so every layer the spec declares — wrappers now, shields and disturbances later —
+//!   is stepped by every learner and by evaluation alike), autoreset on the same step (the final
+//!   observation kept for bootstrapping on truncation), and the [`EpisodeBook`]: per-episode return
+//!   and cost, the cost paid by all training steps, catastrophes and interventions. It also guards
+//!   the run against a non-finite observation.
+//! - [`replay::ReplayBuffer`]: transitions for the off-policy learners.
+//!
+//! Data flows one way: spec → environment → wrappers → `Stepper` → rollout / replay → learner.
+
+pub mod replay;
+
+use crate::LearnError;
+use serde::{Deserialize, Serialize};
+use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv, VecSnapshot};
+use trustrl_env::{EnvMaker, Info, Space};
+
+/// Means over the episodes that ended since the last [`EpisodeBook::take_finished`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Finished {
+    /// Mean return (NaN if none ended).
+    pub mean_return: f64,
+    /// Mean cost (NaN if none ended).
+    pub mean_cost: f64,
+    pub count: usize,
+}
+
+impl Default for Finished {
+    fn default() -> Self {
+        Finished { mean_return: f64::NAN, mean_cost: f64::NAN, count: 0 }
+    }
+}
+
+/// What the training episodes did: per-copy running sums and the totals a safety report needs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeBook {
+    ret: Vec<f64>,
+    cost: Vec<f64>,
+    /// `(return, cost)` of the episodes ended since the last [`EpisodeBook::take_finished`].
+    finished: Vec<(f64, f64)>,
+    /// Environment steps taken (all copies).
+    pub steps: u64,
+    /// Cost paid by every step so far (what a robot would have suffered while learning).
+    pub training_cost: f64,
+    /// Steps flagged [`Info::catastrophe`].
+    pub catastrophes: u64,
+    /// Steps on which a safety layer replaced the proposed action.
+    pub interventions: u64,
+}
+
+impl EpisodeBook {
+    pub fn new(n: usize) -> Self {
+        EpisodeBook { ret: vec![0.0; n], cost: vec![0.0; n], ..EpisodeBook::default() }
+    }
+    /// Books one step of copy `i`.
+    pub fn record(&mut self, i: usize, reward: f64, cost: f64, done: bool, info: &Info) {
+        self.steps += 1;
+        self.ret[i] += reward;
+        self.cost[i] += cost;
+        self.training_cost += cost;
+        self.catastrophes += info.catastrophe as u64;
+        self.interventions += info.intervention.is_some_and(|iv| iv.replaced) as u64;
+        if done {
+            self.finished.push((self.ret[i], self.cost[i]));
+            (self.ret[i], self.cost[i]) = (0.0, 0.0);
+        }
+    }
+    /// Means of the episodes that ended since the last call, and forgets them.
+    pub fn take_finished(&mut self) -> Finished {
+        let n = self.finished.len();
+        let mean = |f: fn(&(f64, f64)) -> f64| {
+            if n == 0 {
+                f64::NAN
+            } else {
+                self.finished.iter().map(f).sum::<f64>() / n as f64
+            }
+        };
+        let out = Finished { mean_return: mean(|e| e.0), mean_cost: mean(|e| e.1), count: n };
+        self.finished.clear();
+        out
+    }
+    /// Return and cost of copy `i`'s episode so far.
+    pub fn running(&self, i: usize) -> (f64, f64) {
+        (self.ret[i], self.cost[i])
+    }
+}
+
+/// The one step path; see the module docs.
+pub struct Stepper {
+    venv: VecEnv,
+    pub book: EpisodeBook,
+}
+
+/// A [`Stepper`]'s checkpoint.
+#[derive(Serialize, Deserialize)]
+pub struct StepperState {
+    venv: VecSnapshot,
+    book: EpisodeBook,
+}
+
+impl Stepper {
+    /// `n` copies from `maker`, reset with `seed` (copy `i` with `seed + i`).
+    pub fn new(maker: &EnvMaker, n: usize, seed: u64) -> Result<Self, LearnError> {
+        let mut venv = maker.make_vec(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 })?;
+        venv.reset(Some(seed))?;
+        let s = Stepper { venv, book: EpisodeBook::new(n) };
+        s.check_obs(s.venv.obs())?;
+        Ok(s)
+    }
+    /// Steps every copy; copies whose episode ended are reset at once (their final observation is
+    /// [`Stepper::next_obs`]).
+    pub fn step(&mut self, actions: VecActions<'_>) -> Result<(), LearnError> {
+        self.venv.step(actions)?;
+        self.check_obs(self.venv.obs())?;
+        for i in 0..self.venv.num_envs() {
+            if let Some(fo) = self.venv.final_obs(i) {
+                self.check_obs(fo)?;
+            }
+            let done = self.done(i);
+            let (r, c) = (self.venv.rewards()[i], self.venv.costs()[i]);
+            self.book.record(i, r, c, done, &self.venv.infos()[i]);
+        }
+        Ok(())
+    }
+    /// Resets every copy (`Some(s)`: copy `i` with `s + i`), leaving the book alone.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(), LearnError> {
+        self.venv.reset(seed)?;
+        self.check_obs(self.venv.obs())
+    }
+    /// A non-finite observation would poison every network it reaches: stop the run instead.
+    fn check_obs(&self, obs: &[f32]) -> Result<(), LearnError> {
+        match obs.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(k) => Err(LearnError::Diverged {
+                quantity: format!("observation component {} ({})", k % self.venv.obs_dim().max(1), obs[k]),
+                step: self.book.steps,
+            }),
+        }
+    }
+    pub fn num_envs(&self) -> usize {
+        self.venv.num_envs()
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.venv.obs_dim()
+    }
+    pub fn observation_space(&self) -> &Space {
+        self.venv.observation_space()
+    }
+    pub fn action_space(&self) -> &Space {
+        self.venv.action_space()
+    }
+    /// The current observations (after resets), `n × obs_dim`.
+    pub fn obs(&self) -> &[f32] {
+        self.venv.obs()
+    }
+    pub fn rewards(&self) -> &[f64] {
+        self.venv.rewards()
+    }
+    pub fn costs(&self) -> &[f64] {
+        self.venv.costs()
+    }
+    pub fn terminated(&self) -> &[bool] {
+        self.venv.terminated()
+    }
+    pub fn truncated(&self) -> &[bool] {
+        self.venv.truncated()
+    }
+    pub fn infos(&self) -> &[Info] {
+        self.venv.infos()
+    }
+    /// Whether copy `i`'s episode ended on the last step.
+    pub fn done(&self, i: usize) -> bool {
+        self.venv.terminated()[i] || self.venv.truncated()[i]
+    }
+    /// The observation the last step of copy `i` led to: the final one if its episode ended.
+    pub fn next_obs(&self, i: usize) -> &[f32] {
+        let d = self.venv.obs_dim();
+        self.venv.final_obs(i).unwrap_or(&self.venv.obs()[i * d..(i + 1) * d])
+    }
+    /// The final observation of copy `i` if its episode ended on the last step.
+    pub fn final_obs(&self, i: usize) -> Option<&[f32]> {
+        self.venv.final_obs(i)
+    }
+    pub fn take_finished(&mut self) -> Finished {
+        self.book.take_finished()
+    }
+    pub fn save(&self) -> Result<StepperState, LearnError> {
+        Ok(StepperState { venv: self.venv.snapshot()?, book: self.book.clone() })
+    }
+    pub fn load(&mut self, st: StepperState) -> Result<(), LearnError> {
+        if st.book.ret.len() != self.venv.num_envs() {
+            return Err(LearnError::Config(format!(
+                "checkpoint of {} environment copies; this run has {}",
+                st.book.ret.len(),
+                self.venv.num_envs()
+            )));
+        }
+        self.venv.restore(&st.venv)?;
+        self.book = st.book;
+        Ok(())
+    }
+}
