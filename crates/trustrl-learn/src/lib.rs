@@ -24,7 +24,9 @@
 //!   [`ppo::Ppo::with_cost`] adds a cost critic and a multiplier to PPO ([`ppo::Penalty::Advantage`]:
 //!   PPO-Lag / PPO-PID-Lag; [`ppo::Penalty::Reward`]: RCPO), [`sac::Sac::with_cost`] makes SAC-Lag;
 //! - [`study`]: several configs × seeds summarized (final return and cost, cumulative training
-//!   cost, cost overshoot), as `trustrl study` prints.
+//!   cost, cost overshoot), as `trustrl study` prints;
+//! - [`stats`]: robust statistics over few runs (Agarwal et al. 2021): the interquartile mean,
+//!   the probability of improvement, and their stratified-bootstrap confidence intervals.
 //!
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
 //! [`distributions::SquashedGaussian`].
@@ -43,6 +45,7 @@ pub mod reinforce;
 pub mod replay;
 pub mod run;
 pub mod sac;
+pub mod stats;
 pub mod study;
 pub mod tabular;
 pub mod td3;
