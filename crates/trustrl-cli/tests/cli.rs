@@ -225,10 +225,37 @@ fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
     }
     let table = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(table.contains("| ppo-scp | 2 |") && table.contains("| ppo_lag-scp | 2 |"), "{table}");
-    let runs: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    assert!(table.contains("P(x's final return > y's) [95 % CI]") && table.contains("lower cost is better"), "{table}");
+    let read_json = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap()
+    };
+    let json = read_json();
+    let runs = &json["runs"];
     assert_eq!(runs.as_array().unwrap().len(), 4);
     assert!(runs[2]["final_lambda"].as_f64().is_some() && runs[0]["final_lambda"].is_null());
+    // Two seeds per config: every IQM has an interval holding it, and P(x > y) + P(y > x) = 1.
+    let st = &json["statistics"];
+    assert_eq!(st["bootstrap_reps"], 5000);
+    for c in st["configs"].as_array().unwrap() {
+        let e = &c["final_return"];
+        let (lo, point, hi) =
+            (e["ci"]["lo"].as_f64().unwrap(), e["point"].as_f64().unwrap(), e["ci"]["hi"].as_f64().unwrap());
+        assert!(lo <= point && point <= hi, "{c}");
+    }
+    let better = st["higher_return"].as_array().unwrap();
+    assert_eq!(better.len(), 2);
+    let sum = better[0]["estimate"]["point"].as_f64().unwrap() + better[1]["estimate"]["point"].as_f64().unwrap();
+    assert!((sum - 1.0).abs() < 1e-12, "{better:?}");
+    // One seed (the trained seed-0 folders, reused): the intervals are undefined, not zero-width.
+    let o =
+        trustrl(&["study", &ppo, &lag, "--seeds", "1", "--reuse", "--cost-limit", "5", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let table = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(table.contains("| ppo-scp | 1 |") && table.contains("[undefined]"), "{table}");
+    let json = read_json();
+    assert!(json["statistics"]["configs"][0]["final_return"]["ci"].is_null(), "{json}");
+    let o = trustrl(&["study", &ppo, "--bootstrap-reps", "0", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
     // The cost panel's limit line comes from the constrained run's summary.
     let png = dir.join("curves.png");
     let o = trustrl(&["plot", out.join("ppo_lag-scp-s0").to_str().unwrap(), "--out", png.to_str().unwrap()]);

@@ -3,9 +3,15 @@
 //! during training, and how far the cost overshot the limit on the way.
 //!
 //! [`analyze`] reads one finished run folder into a [`RunResult`]; [`aggregate`] and [`markdown`]
-//! turn results into per-config means and a table. `trustrl study` runs the grid and draws the plot.
+//! turn results into per-config means and a table; [`statistics`] and [`statistics_markdown`] add
+//! the robust ones of [`crate::stats`] (interquartile means over seeds and probabilities of
+//! improvement between configs, with bootstrap intervals). `trustrl study` runs the grid and draws
+//! the plot.
 
+use crate::stats::{Bootstrap, Estimate, Scores};
 use crate::LearnError;
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
 use std::path::Path;
 
@@ -180,6 +186,145 @@ pub fn markdown(results: &[RunResult], cost_limit: f64) -> String {
     s
 }
 
+/// One config's interquartile means over seeds; `None` where some seed has no finite value (e.g.
+/// no training cost recorded).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConfigStats {
+    pub name: String,
+    pub seeds: usize,
+    pub final_return: Option<Estimate>,
+    pub final_cost: Option<Estimate>,
+    pub cumulative_cost: Option<Estimate>,
+}
+
+/// P(`x` beats `y`) over their seeds, in the sense of the table holding it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    pub x: String,
+    pub y: String,
+    pub estimate: Option<Estimate>,
+}
+
+/// The study's robust statistics ([`crate::stats`]); one task (the environment), so the stratified
+/// bootstrap resamples seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StudyStats {
+    pub bootstrap_reps: usize,
+    pub confidence: f64,
+    pub bootstrap_seed: u64,
+    pub configs: Vec<ConfigStats>,
+    /// P(x's final return > y's), for every ordered pair of configs.
+    pub higher_return: Vec<Comparison>,
+    /// P(x's final cost < y's): lower cost is better.
+    pub lower_cost: Vec<Comparison>,
+}
+
+/// Per-config IQMs and pairwise probabilities of improvement, with `bootstrap` intervals. Every
+/// estimate draws from its own `Pcg64Mcg` seeded with `seed`, so a config's figures do not depend
+/// on which other configs are in the study or in what order.
+pub fn statistics(results: &[RunResult], bootstrap: &Bootstrap, seed: u64) -> StudyStats {
+    let names = aggregate(results).into_iter().map(|c| c.name).collect::<Vec<_>>();
+    // A metric's scores over one config's seeds, or `None` if some seed lacks it.
+    let scores = |name: &str, f: fn(&RunResult) -> f64| {
+        Scores::one_task(&results.iter().filter(|r| r.name == name).map(f).collect::<Vec<_>>()).ok()
+    };
+    let rng = || Pcg64Mcg::seed_from_u64(seed);
+    let iqm = |name: &str, f: fn(&RunResult) -> f64| scores(name, f).map(|s| bootstrap.iqm(&s, &mut rng()));
+    let compare = |f: fn(&RunResult) -> f64, lower_is_better: bool| {
+        let mut out = Vec::new();
+        for x in &names {
+            for y in names.iter().filter(|y| *y != x) {
+                let orient = |s: Scores| if lower_is_better { s.negated() } else { s };
+                let estimate = scores(x, f).zip(scores(y, f)).and_then(|(sx, sy)| {
+                    bootstrap.probability_of_improvement(&orient(sx), &orient(sy), &mut rng()).ok()
+                });
+                out.push(Comparison { x: x.clone(), y: y.clone(), estimate });
+            }
+        }
+        out
+    };
+    StudyStats {
+        bootstrap_reps: bootstrap.reps(),
+        confidence: bootstrap.confidence(),
+        bootstrap_seed: seed,
+        configs: names
+            .iter()
+            .map(|name| ConfigStats {
+                name: name.clone(),
+                seeds: results.iter().filter(|r| &r.name == name).count(),
+                final_return: iqm(name, |r| r.eval_return),
+                final_cost: iqm(name, |r| r.eval_cost),
+                cumulative_cost: iqm(name, |r| r.cumulative_cost),
+            })
+            .collect(),
+        higher_return: compare(|r| r.eval_return, false),
+        lower_cost: compare(|r| r.eval_cost, true),
+    }
+}
+
+/// `point [lo, hi]` at `prec` decimals; "undefined" for the interval of a single seed, "-" for a
+/// metric some seed lacks.
+fn estimate_cell(e: &Option<Estimate>, prec: usize) -> String {
+    match e {
+        None => "-".into(),
+        Some(Estimate { point, ci: Some(ci) }) => format!("{point:.prec$} [{:.prec$}, {:.prec$}]", ci.lo, ci.hi),
+        Some(Estimate { point, ci: None }) => format!("{point:.prec$} [undefined]"),
+    }
+}
+
+/// A config × config matrix of one of [`StudyStats`]'s comparison lists: row x, column y.
+fn comparison_matrix(configs: &[ConfigStats], comparisons: &[Comparison]) -> String {
+    let mut s = format!(
+        "| x ↓ y → | {} |\n|---|{}\n",
+        configs.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(configs.len())
+    );
+    for x in configs {
+        let cells: Vec<String> = configs
+            .iter()
+            .map(|y| {
+                comparisons
+                    .iter()
+                    .find(|c| c.x == x.name && c.y == y.name)
+                    .map_or("—".to_string(), |c| estimate_cell(&c.estimate, 2))
+            })
+            .collect();
+        s += &format!("| {} | {} |\n", x.name, cells.join(" | "));
+    }
+    s
+}
+
+/// The robust statistics as Markdown: IQMs per config, then the two probability-of-improvement
+/// matrices.
+pub fn statistics_markdown(st: &StudyStats) -> String {
+    // Rounded so that 0.95 prints as 95, not 95.00000000000001.
+    let pct = (st.confidence * 1e4).round() / 100.0;
+    let mut s = format!(
+        "IQM = interquartile mean over seeds (mean of the middle 50 %, Agarwal et al. 2021); [lo, hi] = \
+         {pct} % percentile interval of a stratified bootstrap over seeds ({} resamples, seed {}); \
+         \"undefined\" where a config has a single seed. P(x > y) = probability that a run of x beats \
+         a run of y (over all seed pairs; ties count ½); P(x > y) + P(y > x) = 1.\n\n\
+         | config | seeds | final return IQM [{pct} % CI] | final cost IQM [{pct} % CI] | cumulative training cost IQM [{pct} % CI] |\n\
+         |---|---|---|---|---|\n",
+        st.bootstrap_reps, st.bootstrap_seed
+    );
+    for c in &st.configs {
+        s += &format!(
+            "| {} | {} | {} | {} | {} |\n",
+            c.name,
+            c.seeds,
+            estimate_cell(&c.final_return, 2),
+            estimate_cell(&c.final_cost, 1),
+            estimate_cell(&c.cumulative_cost, 0)
+        );
+    }
+    s += &format!("\nP(x's final return > y's) [{pct} % CI], higher return is better:\n\n");
+    s += &comparison_matrix(&st.configs, &st.higher_return);
+    s += &format!("\nP(x's final cost < y's) [{pct} % CI], lower cost is better:\n\n");
+    s += &comparison_matrix(&st.configs, &st.lower_cost);
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,5 +360,57 @@ mod tests {
         assert_eq!((agg[1].seeds, agg[1].return_ratio, agg[1].worst_eval_cost, agg[1].eval_cost), (2, 0.5, 30.0, 21.0));
         assert!(markdown(&[base, r], 25.0).contains("| lag | 1 | 10.00 | 12.0 (12.0) | 0.50 |"));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn statistics_give_iqms_over_seeds_and_both_directions_of_improvement() {
+        let run = |name: &str, seed: u64, ret: f64, cost: f64| RunResult {
+            name: name.into(),
+            seed,
+            eval_return: ret,
+            eval_cost: cost,
+            train_return: ret,
+            train_cost: cost,
+            cumulative_cost: 100.0 * cost,
+            max_overshoot: 0.0,
+            final_lambda: None,
+            wall_clock_s: 1.0,
+        };
+        // ppo: returns 10..14, costs 50..54; lag: returns 5..9, costs 20..24 and 80 (one bad seed);
+        // solo: one seed, no training cost recorded.
+        let mut results: Vec<RunResult> = (0..5).map(|i| run("ppo", i, 10.0 + i as f64, 50.0 + i as f64)).collect();
+        results.extend((0..4).map(|i| run("lag", i, 5.0 + i as f64, 20.0 + i as f64)));
+        results.push(run("lag", 4, 9.0, 80.0));
+        results.push(RunResult { cumulative_cost: f64::NAN, ..run("solo", 0, 12.0, 30.0) });
+        let bs = Bootstrap::new(500, 0.95).unwrap();
+        let st = statistics(&results, &bs, 7);
+        assert_eq!(
+            st.configs.iter().map(|c| (c.name.as_str(), c.seeds)).collect::<Vec<_>>(),
+            [("ppo", 5), ("lag", 5), ("solo", 1)]
+        );
+        // IQM of 5 seeds drops one from each end: lag's cost outlier does not count.
+        let (ppo, lag) = (&st.configs[0], &st.configs[1]);
+        assert_eq!(ppo.final_return.unwrap().point, 12.0);
+        assert_eq!(lag.final_cost.unwrap().point, 22.0);
+        let ci = lag.final_cost.unwrap().ci.unwrap();
+        assert!(ci.lo <= 22.0 && 22.0 <= ci.hi, "{ci:?}");
+        assert_eq!(st.configs[2].final_return.unwrap().ci, None);
+        assert_eq!(st.configs[2].cumulative_cost, None);
+        let p = |list: &[Comparison], x: &str, y: &str| {
+            list.iter().find(|c| c.x == x && c.y == y).unwrap().estimate.unwrap()
+        };
+        // Every ppo seed out-returns every lag seed; lag has the lower cost on 4 seeds of 5.
+        assert_eq!(p(&st.higher_return, "ppo", "lag").point, 1.0);
+        assert_eq!(p(&st.higher_return, "lag", "ppo").point, 0.0);
+        assert_eq!(p(&st.lower_cost, "lag", "ppo").point, 0.8);
+        assert!((p(&st.lower_cost, "ppo", "lag").point - 0.2).abs() < 1e-12);
+        assert_eq!(p(&st.lower_cost, "solo", "ppo").ci, None);
+        assert_eq!(statistics(&results, &bs, 7), st, "the same seed gives the same intervals");
+
+        let md = statistics_markdown(&st);
+        assert!(md.contains("| ppo | 5 | 12.00 ["), "{md}");
+        assert!(md.contains("| solo | 1 | 12.00 [undefined] | 30.0 [undefined] | - |"), "{md}");
+        assert!(md.contains("P(x's final cost < y's) [95 % CI], lower cost is better"), "{md}");
+        assert!(md.contains("| ppo | — | 1.00 ["), "{md}");
     }
 }

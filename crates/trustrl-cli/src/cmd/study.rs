@@ -1,6 +1,8 @@
 //! `trustrl study`: trains every config over several seeds (in parallel, one run per core), then
-//! writes `study.md` (the table of [`trustrl_learn::study`]), `study.json` (every run's figures) and
-//! `study.png` (return and cost against steps, with the cost limit).
+//! writes `study.md` (the tables of [`trustrl_learn::study`]: means, then interquartile means with
+//! bootstrap intervals and probabilities of improvement), `study.json` (`runs`: every run's figures;
+//! `statistics`: the robust statistics) and `study.png` (return and cost against steps, with the
+//! cost limit).
 
 use crate::usage;
 use std::path::PathBuf;
@@ -8,7 +10,8 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use trustrl_learn::config::TrainConfig;
-use trustrl_learn::study::{analyze, markdown, RunResult};
+use trustrl_learn::stats::{Bootstrap, DEFAULT_REPS};
+use trustrl_learn::study::{analyze, markdown, statistics, statistics_markdown, RunResult};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -35,6 +38,13 @@ pub struct Args {
     /// Reuse run folders that already hold a summary.json instead of training them again.
     #[arg(long)]
     reuse: bool,
+    /// Bootstrap resamples per confidence interval of the interquartile means and probabilities of
+    /// improvement.
+    #[arg(long, default_value_t = DEFAULT_REPS)]
+    bootstrap_reps: usize,
+    /// Seed of the bootstrap's resampling: the same seed gives the same intervals.
+    #[arg(long, default_value_t = 0)]
+    bootstrap_seed: u64,
     /// Override a key in every config, e.g. --set total_timesteps=100000 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -44,6 +54,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 || a.seeds == 0 {
         return usage("--jobs and --seeds must be at least 1");
     }
+    let bootstrap = match Bootstrap::new(a.bootstrap_reps, 0.95) {
+        Ok(b) => b,
+        Err(e) => return usage(format!("--bootstrap-reps: {e}")),
+    };
     let mut grid = Vec::new();
     for path in &a.configs {
         let text = match std::fs::read_to_string(path) {
@@ -97,9 +111,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &cfg.env, episodes, seed)?;
         }
     }
-    let table = markdown(&results, a.cost_limit);
+    let stats = statistics(&results, &bootstrap, a.bootstrap_seed);
+    let table = format!("{}\n{}", markdown(&results, a.cost_limit), statistics_markdown(&stats));
     std::fs::write(a.out.join("study.md"), &table)?;
-    std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&results)?)?;
+    let json = serde_json::json!({ "runs": results, "statistics": stats });
+    std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&json)?)?;
     let dirs: Vec<PathBuf> = grid.iter().map(|g| g.3.clone()).collect();
     crate::cmd::plot::draw(&dirs, &a.out.join("study.png"), 100, Some(a.cost_limit))?;
     println!("{table}");
