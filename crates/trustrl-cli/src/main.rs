@@ -2,11 +2,41 @@
 //!
 //! Exit codes: 0 success, 1 a check failed (e.g. a parity mismatch) or a run failed, 2 bad arguments
 //! (unknown option, unknown environment ID, unreadable file), always with a one-line message.
+//! A closed stdout (`trustrl envs | head`) ends a command quietly with exit code 0.
+
+/// `println!` that returns an error instead of panicking when stdout is closed: use it as
+/// `outln!(...)?` in a command; `main` turns a closed stdout into a quiet exit 0.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))
+    };
+}
 
 mod cmd;
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::process::ExitCode;
+
+/// The reader of stdout went away (a pipe into `head`): not a failure, the command just stops.
+#[derive(Debug)]
+pub struct StdoutClosed;
+
+impl std::fmt::Display for StdoutClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("stdout closed")
+    }
+}
+
+impl std::error::Error for StdoutClosed {}
+
+/// Writes one line to stdout; a broken pipe becomes [`StdoutClosed`], other write errors stay errors.
+pub fn write_stdout(args: std::fmt::Arguments) -> anyhow::Result<()> {
+    match writeln!(std::io::stdout().lock(), "{args}") {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        other => Ok(other?),
+    }
+}
 
 /// A bad argument: reported on one line, exit code 2.
 #[derive(Debug)]
@@ -94,6 +124,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        Err(e) if e.downcast_ref::<StdoutClosed>().is_some() => ExitCode::SUCCESS,
         Err(e) => {
             let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
             eprintln!("error: {}", format!("{e:#}").replace('\n', " "));

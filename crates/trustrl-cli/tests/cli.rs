@@ -98,6 +98,40 @@ fn bad_arguments_give_one_line_and_exit_2() {
     assert!(o.stderr.contains("CartPole-v9") && o.stderr.contains("CartPole-v1"), "{}", o.stderr);
 }
 
+/// Runs `trustrl` with stdout a pipe whose reading end is closed before it starts (as when `head`
+/// has exited), so its first write to stdout fails with a broken pipe.
+fn trustrl_into_closed_pipe(args: &[&str]) -> Out {
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_trustrl"))
+        .args(args)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("run trustrl");
+    Out {
+        code: o.status.code().unwrap_or(-1),
+        stdout: String::new(),
+        stderr: String::from_utf8_lossy(&o.stderr).into(),
+    }
+}
+
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    let cartpole = parity("CartPole-v1.json");
+    for args in [
+        &["envs"][..],
+        &["envs", "--json"],
+        &["check-parity", &cartpole],
+        &["bench", "env", "CartPole-v1", "--steps", "1000", "--json"],
+        &["bench", "env", "CartPole-v1", "--steps", "1000"],
+        &["--help"],
+    ] {
+        let o = trustrl_into_closed_pipe(args);
+        assert_eq!((o.code, o.stderr.as_str()), (0, ""), "{args:?}");
+    }
+}
+
 #[test]
 fn help_is_available_for_each_command() {
     for args in [&["--help"][..], &["envs", "--help"], &["check-parity", "--help"], &["bench", "env", "--help"]] {

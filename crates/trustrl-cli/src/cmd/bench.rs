@@ -128,15 +128,15 @@ fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|(n, th, ups, f, g)| serde_json::json!({"name": n, "threads": th, "updates_per_s": ups, "flops_per_update": f, "gflops": g}))
             .collect();
-        println!("{}", serde_json::json!({"gemm_gflops_one_core": roof, "runs": v}));
+        outln!("{}", serde_json::json!({"gemm_gflops_one_core": roof, "runs": v}))?;
     } else {
-        println!("GEMM roofline (one core, 256³ f32): {roof:.1} GFLOP/s");
+        outln!("GEMM roofline (one core, 256³ f32): {roof:.1} GFLOP/s")?;
         for (n, th, ups, f, g) in &rows {
-            println!(
+            outln!(
                 "{n:<26} threads {th}: {ups:>7.1} updates/s  {:>6.1} MFLOP/update  {g:>6.1} GFLOP/s ({:.0}% of one core)",
                 f / 1e6,
                 100.0 * g / roof
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -162,11 +162,11 @@ fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
                     "roofline_updates_per_s": roof * 1e9 / r.flops_per_update})
             })
             .collect();
-        println!("{}", serde_json::json!({"gemm_256_gflops": roof, "updates": rows}));
+        outln!("{}", serde_json::json!({"gemm_256_gflops": roof, "updates": rows}))?;
     } else {
-        println!("GEMM roofline (256^3 sgemm, 1 thread): {roof:.1} GFLOP/s");
+        outln!("GEMM roofline (256^3 sgemm, 1 thread): {roof:.1} GFLOP/s")?;
         for r in &runs {
-            println!(
+            outln!(
                 "{:<30} {:>9.0} updates/s  {:>6.2} MFLOP/update  {:>5.1} GFLOP/s  ({:.0}% of roofline, ceiling {:.0} updates/s)",
                 r.name,
                 r.updates_per_s,
@@ -174,7 +174,7 @@ fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
                 r.gflops,
                 100.0 * r.gflops / roof,
                 roof * 1e9 / r.flops_per_update
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -233,7 +233,7 @@ fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
     };
     let steps_per_s = steps as f64 / seconds;
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "env": a.id, "envs": a.envs, "threads": threads, "steps": steps,
@@ -241,9 +241,9 @@ fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
                 "seconds": seconds, "steps_per_s": steps_per_s,
                 "autoreset": match autoreset { Autoreset::NextStep => "next-step", Autoreset::SameStep => "same-step" },
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{}: {} env(s), {} thread(s): {} steps in {:.3} s = {:.2} M steps/s",
             a.id,
             a.envs,
@@ -251,7 +251,7 @@ fn bench_env(a: EnvArgs) -> anyhow::Result<ExitCode> {
             steps,
             seconds,
             steps_per_s / 1e6
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -27,16 +27,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }));
         } else {
             let limit = spec.max_episode_steps.map_or("none".to_string(), |n| n.to_string());
-            println!("{}  — {}", spec.id, spec.description);
-            println!("    observation: {}", env.observation_space());
-            println!("    action:      {}", env.action_space());
-            println!("    time limit:  {limit}");
+            outln!("{}  — {}", spec.id, spec.description)?;
+            outln!("    observation: {}", env.observation_space())?;
+            outln!("    action:      {}", env.action_space())?;
+            outln!("    time limit:  {limit}")?;
             let p: Vec<String> = params.iter().map(|(n, v)| format!("{n}={v}")).collect();
-            println!("    parameters:  {}", if p.is_empty() { "(none)".to_string() } else { p.join(", ") });
+            outln!("    parameters:  {}", if p.is_empty() { "(none)".to_string() } else { p.join(", ") })?;
         }
     }
     if args.json {
-        println!("{}", serde_json::Value::Array(rows));
+        outln!("{}", serde_json::Value::Array(rows))?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -27,13 +27,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let env = doc["env"].as_str().unwrap_or_default().to_string();
     let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({"env": env, "eval_mean_return": mean, "eval_std_return": std,
                 "eval_mean_cost": cost, "eval_episodes": a.episodes})
-        );
+        )?;
     } else {
-        println!("{env}: return {mean:.1} ± {std:.1}, cost {cost:.2}, over {} deterministic episodes", a.episodes);
+        outln!("{env}: return {mean:.1} ± {std:.1}, cost {cost:.2}, over {} deterministic episodes", a.episodes)?;
     }
     Ok(ExitCode::SUCCESS)
 }

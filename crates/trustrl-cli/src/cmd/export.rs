@@ -24,13 +24,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     for f in ["policy.json", "policy.safetensors"] {
         std::fs::copy(a.run.join(f), a.out.join(f))?;
     }
-    println!(
+    outln!(
         "exported {} policy for {} ({} layers, {} parameters) to {}",
         doc["action"]["kind"].as_str().unwrap_or("?"),
         doc["env"].as_str().unwrap_or("?"),
         net.layers().len(),
         net.num_params(),
         a.out.display()
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }

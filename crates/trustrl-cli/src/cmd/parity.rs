@@ -30,21 +30,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             format!("table, {} state-action pairs", report.steps)
         };
         if report.ok() {
-            println!("ok    {} ({}): {what}", path.display(), report.env);
+            outln!("ok    {} ({}): {what}", path.display(), report.env)?;
         } else {
             failed += 1;
-            println!(
+            outln!(
                 "FAIL  {} ({}): {what}; {} mismatches, first: {}",
                 path.display(),
                 report.env,
                 report.mismatches.len(),
                 report.mismatches[0]
-            );
+            )?;
         }
     }
-    println!(
+    outln!(
         "{}: {files} files, {steps} steps compared, max |Δobs| {max_obs:.2e}, {failed} failed",
         if failed == 0 { "all ok" } else { "MISMATCH" }
-    );
+    )?;
     Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

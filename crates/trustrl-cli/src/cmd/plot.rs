@@ -100,7 +100,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         })
     });
     let n = draw(&a.runs, &a.out, a.points, limit)?;
-    println!("wrote {} ({n} curves from {} runs)", a.out.display(), a.runs.len());
+    outln!("wrote {} ({n} curves from {} runs)", a.out.display(), a.runs.len())?;
     Ok(ExitCode::SUCCESS)
 }
 
