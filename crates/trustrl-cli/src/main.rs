@@ -1,7 +1,8 @@
 //! `trustrl`: the command-line tool, a thin layer over the trustrl libraries.
 //!
 //! Exit codes: 0 success, 1 a check failed (e.g. a parity mismatch) or a run failed, 2 bad arguments
-//! (unknown option, unknown environment ID, unreadable file), always with a one-line message.
+//! (unknown option, unknown environment ID, unreadable or malformed file). Errors found while parsing
+//! the command line are clap's own (with the usage line and suggestions); other errors are one line.
 //! A closed stdout (`trustrl envs | head`) ends a command quietly with exit code 0.
 
 /// `println!` that returns an error instead of panicking when stdout is closed: use it as
@@ -92,24 +93,10 @@ fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
-            use clap::error::ErrorKind;
-            if matches!(
-                e.kind(),
-                ErrorKind::DisplayHelp
-                    | ErrorKind::DisplayVersion
-                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
-            ) {
-                let _ = e.print();
-                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
-                    ExitCode::from(2)
-                } else {
-                    ExitCode::SUCCESS
-                };
-            }
-            let text = e.render().to_string();
-            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
-            eprintln!("{} (see --help)", line.trim());
-            return ExitCode::from(2);
+            // Clap's message whole: which arguments are missing, "a similar argument exists" tips and
+            // the usage line. Help and version go to stdout with 0, errors to stderr with 2.
+            let _ = e.print();
+            return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
         }
     };
     let result = match cli.command {

@@ -80,15 +80,11 @@ fn bench_env_prints_json_with_steps_per_s() {
 }
 
 #[test]
-fn bad_arguments_give_one_line_and_exit_2() {
+fn bad_arguments_exit_2_with_one_line_past_the_parser() {
     for args in [
         &["bench", "env", "CartPole-v9"][..],
         &["bench", "env", "CartPole-v1", "--envs", "0"],
-        &["bench", "env", "CartPole-v1", "--stepz", "3"],
-        &["bench", "env", "CartPole-v1", "--steps", "many"],
         &["check-parity", "/no/such/file.json"],
-        &["check-parity"],
-        &["frobnicate"],
     ] {
         let o = trustrl(args);
         assert_eq!(o.code, 2, "{args:?}: {}{}", o.stdout, o.stderr);
@@ -96,6 +92,26 @@ fn bad_arguments_give_one_line_and_exit_2() {
     }
     let o = trustrl(&["bench", "env", "CartPole-v9"]);
     assert!(o.stderr.contains("CartPole-v9") && o.stderr.contains("CartPole-v1"), "{}", o.stderr);
+}
+
+#[test]
+fn command_line_errors_show_clap_s_whole_message_and_exit_2() {
+    // (arguments, what the message must say)
+    let cases: [(&[&str], &[&str]); 5] = [
+        (&["plot", "/some/run"], &["required", "--out <OUT>", "Usage: trustrl plot"]),
+        (&["check-parity"], &["required", "<FILES>...", "Usage: trustrl check-parity"]),
+        (&["evns"], &["unrecognized subcommand", "similar subcommand exists: 'envs'", "Usage:"]),
+        (&["bench", "env", "CartPole-v1", "--stepz", "3"], &["similar argument exists: '--steps'", "Usage:"]),
+        (&["bench", "env", "CartPole-v1", "--steps", "many"], &["invalid value 'many'", "--steps"]),
+    ];
+    for (args, says) in cases {
+        let o = trustrl(args);
+        assert_eq!(o.code, 2, "{args:?}: {}{}", o.stdout, o.stderr);
+        for s in says {
+            assert!(o.stderr.contains(s), "{args:?}: no {s:?} in {}", o.stderr);
+        }
+        assert!(o.stdout.is_empty(), "{args:?}: {}", o.stdout);
+    }
 }
 
 /// Runs `trustrl` with stdout a pipe whose reading end is closed before it starts (as when `head`
