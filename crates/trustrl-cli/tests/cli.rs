@@ -67,6 +67,29 @@ fn check_parity_fails_on_a_mismatch() {
 }
 
 #[test]
+fn check_parity_fails_on_a_file_that_compares_nothing() {
+    let text = std::fs::read_to_string(parity("CartPole-v1.json")).unwrap();
+    let mut no_steps: serde_json::Value = serde_json::from_str(&text).unwrap();
+    no_steps["episodes"] = serde_json::json!([no_steps["episodes"][0]]);
+    no_steps["episodes"][0]["steps"] = serde_json::json!([]);
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, doc, says) in [
+        ("no-episodes.json", serde_json::json!({"env": "CartPole-v1", "episodes": []}), "no episodes to replay"),
+        ("no-steps.json", no_steps, "no steps recorded"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, doc.to_string()).unwrap();
+        let o = trustrl(&["check-parity", path.to_str().unwrap()]);
+        assert_eq!(o.code, 1, "{name}: {}{}", o.stdout, o.stderr);
+        let first = o.stdout.lines().next().unwrap_or_default();
+        assert!(first.starts_with("FAIL") && first.contains(path.to_str().unwrap()) && first.contains(says), "{first}");
+        assert!(o.stdout.lines().last().unwrap().starts_with("MISMATCH"), "{}", o.stdout);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bench_env_prints_json_with_steps_per_s() {
     let o = trustrl(&["bench", "env", "CartPole-v1", "--steps", "20000", "--json"]);
     assert_eq!(o.code, 0, "{}", o.stderr);

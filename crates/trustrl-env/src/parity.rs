@@ -75,13 +75,16 @@ struct TableFile {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParityReport {
     pub env: String,
+    /// A toy-text table file (else an episode file).
+    pub table: bool,
     /// Episodes replayed (0 for a table file).
     pub episodes: usize,
     /// Steps replayed, or transitions compared for a table file.
     pub steps: usize,
     pub max_obs_delta: f64,
     pub max_reward_delta: f64,
-    /// Human-readable mismatches (first few per episode); empty means parity holds.
+    /// Human-readable mismatches (first few per episode); empty means parity holds. A file that
+    /// compares nothing (no episodes, an episode without steps) is a mismatch, not a pass.
     pub mismatches: Vec<String>,
 }
 
@@ -110,12 +113,16 @@ fn check_episodes(f: &EpisodeFile) -> Result<ParityReport, EnvError> {
     let spec = spec(&f.env)?;
     let mut r = ParityReport {
         env: f.env.clone(),
+        table: false,
         episodes: f.episodes.len(),
         steps: 0,
         max_obs_delta: 0.0,
         max_reward_delta: 0.0,
         mismatches: vec![],
     };
+    if f.episodes.is_empty() {
+        r.mismatches.push("no episodes to replay".into());
+    }
     for (k, ep) in f.episodes.iter().enumerate() {
         let mut env = spec.make_with(&f.kwargs)?;
         let d = env.observation_space().flat_dim();
@@ -136,6 +143,9 @@ fn check_episodes(f: &EpisodeFile) -> Result<ParityReport, EnvError> {
             }
             a.iter().zip(b).map(|(&x, &y)| (x as f64 - y).abs()).fold(0.0, f64::max)
         };
+        if ep.steps.is_empty() {
+            note(&mut r, "no steps recorded".into());
+        }
         let d0 = delta(&obs, &ep.initial_obs);
         r.max_obs_delta = r.max_obs_delta.max(d0);
         if d0 > OBS_TOL {
@@ -218,6 +228,7 @@ fn check_table(f: &TableFile) -> Result<ParityReport, EnvError> {
     let table = toy_text_table(&f.env, &f.kwargs)?;
     let mut r = ParityReport {
         env: f.env.clone(),
+        table: true,
         episodes: 0,
         steps: 0,
         max_obs_delta: 0.0,

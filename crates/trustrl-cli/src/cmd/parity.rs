@@ -1,7 +1,7 @@
 use crate::usage;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use trustrl_env::parity::{check_file, ParityError};
+use trustrl_env::parity::check_file;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -15,13 +15,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for path in &args.files {
         let report = match check_file(path) {
             Ok(r) => r,
-            Err(e @ (ParityError::Io { .. } | ParityError::Format { .. })) => return usage(e.to_string()),
             Err(e) => return usage(e.to_string()),
         };
         files += 1;
         steps += report.steps;
         max_obs = max_obs.max(report.max_obs_delta);
-        let what = if report.episodes > 0 {
+        let what = if !report.table {
             format!(
                 "{} episodes, {} steps, max |Δobs| {:.2e}, max |Δreward| {:.2e}",
                 report.episodes, report.steps, report.max_obs_delta, report.max_reward_delta
@@ -29,17 +28,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             format!("table, {} state-action pairs", report.steps)
         };
-        if report.ok() {
-            outln!("ok    {} ({}): {what}", path.display(), report.env)?;
-        } else {
-            failed += 1;
-            outln!(
-                "FAIL  {} ({}): {what}; {} mismatches, first: {}",
-                path.display(),
-                report.env,
-                report.mismatches.len(),
-                report.mismatches[0]
-            )?;
+        match report.mismatches.first() {
+            None => outln!("ok    {} ({}): {what}", path.display(), report.env)?,
+            Some(first) => {
+                failed += 1;
+                outln!(
+                    "FAIL  {} ({}): {what}; {} mismatches, first: {first}",
+                    path.display(),
+                    report.env,
+                    report.mismatches.len(),
+                )?;
+            }
         }
     }
     outln!(
