@@ -311,3 +311,41 @@ fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
     assert_eq!(o.code, 2, "{}", o.stderr);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn eval_and_export_refuse_a_malformed_policy_with_exit_2() {
+    use trustrl_learn::export::{write_policy, ActionHead};
+    use trustrl_nn::{Activation, Mlp};
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-policy-{}", std::process::id()));
+    let (d, out) = (dir.to_str().unwrap(), dir.join("exported"));
+    let net = |inputs: usize| {
+        let mut net = Mlp::<f32>::new(&[inputs, 8, 1], &[Activation::Tanh, Activation::Identity]).unwrap();
+        net.params.iter_mut().enumerate().for_each(|(i, p)| *p = (i as f32 * 0.37).sin());
+        net
+    };
+    let clip = |low: Vec<f32>, high: Vec<f32>| ActionHead::Clip { low, high };
+    write_policy(&dir, "Pendulum-v1", &net(3), &clip(vec![-2.0], vec![2.0]), None).unwrap();
+    let o = trustrl(&["eval", d, "--episodes", "1", "--json"]);
+    assert_eq!(o.code, 0, "a valid policy evaluates: {}", o.stderr);
+    let o = trustrl_into_closed_pipe(&["eval", d, "--episodes", "1"]);
+    assert_eq!((o.code, o.stderr.as_str()), (0, ""));
+    let cases = [
+        (net(3), clip(vec![2.0], vec![-2.0]), "policy.json: action bound 0: low 2 > high -2"),
+        (net(3), clip(vec![], vec![]), "policy.json: action `low` has 0 values, Pendulum-v1's actions"),
+        (
+            net(4),
+            clip(vec![-2.0], vec![2.0]),
+            "policy.safetensors: tensor `layers.0.weight` has shape [8, 4], expected [8, 3]",
+        ),
+    ];
+    for (net, head, says) in cases {
+        write_policy(&dir, "Pendulum-v1", &net, &head, None).unwrap();
+        for args in [&["eval", d, "--episodes", "1"][..], &["export", d, "--out", out.to_str().unwrap()]] {
+            let o = trustrl(args);
+            assert_eq!(o.code, 2, "{args:?} {says}: {}{}", o.stdout, o.stderr);
+            assert!(o.stderr.contains(says) && !o.stderr.contains("panicked"), "{args:?}: {}", o.stderr);
+            assert_eq!(o.stderr.trim().lines().count(), 1, "{}", o.stderr);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -58,4 +58,8 @@ pub enum LearnError {
     Nn(#[from] trustrl_nn::NnError),
     #[error("io: {0}")]
     Io(String),
+    /// An exported policy that cannot be used as it is: `file` is `policy.json` or
+    /// `policy.safetensors` (with its folder), `message` says what is wrong.
+    #[error("{file}: {message}")]
+    Policy { file: String, message: String },
 }

@@ -23,7 +23,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if !a.run.join("policy.json").exists() {
         return usage(format!("{} holds no exported policy (policy.json)", a.run.display()));
     }
-    let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run)?;
+    let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run).map_err(super::policy_arg_error)?;
     let env = doc["env"].as_str().unwrap_or_default().to_string();
     let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
     if a.json {

@@ -11,7 +11,7 @@ pub struct Args {
     out: PathBuf,
 }
 
-/// Validates the run's exported policy (it must load) and copies it to `--out`.
+/// Validates the run's exported policy (it must load and fit its environment) and copies it to `--out`.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if !a.run.join("policy.json").exists() {
         return usage(format!(
@@ -19,7 +19,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             a.run.display()
         ));
     }
-    let (doc, net) = trustrl_learn::export::read_policy(&a.run)?;
+    let (doc, policy) = trustrl_learn::export::load_policy(&a.run).map_err(super::policy_arg_error)?;
     std::fs::create_dir_all(&a.out)?;
     for f in ["policy.json", "policy.safetensors"] {
         std::fs::copy(a.run.join(f), a.out.join(f))?;
@@ -28,8 +28,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         "exported {} policy for {} ({} layers, {} parameters) to {}",
         doc["action"]["kind"].as_str().unwrap_or("?"),
         doc["env"].as_str().unwrap_or("?"),
-        net.layers().len(),
-        net.num_params(),
+        policy.net.layers().len(),
+        policy.net.num_params(),
         a.out.display()
     )?;
     Ok(ExitCode::SUCCESS)
