@@ -104,8 +104,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// One panel's series: label and `(x, mean, min, max)` rows.
-type Series = Vec<(String, Vec<(f64, f64, f64, f64)>)>;
+/// One row of a curve: `(x, mean, min, max)` across seeds.
+type Row = (f64, f64, f64, f64);
+
+/// One panel's series: label and rows.
+type Series = Vec<(String, Vec<Row>)>;
 
 /// Groups runs by config and resamples `column` on a common grid.
 fn series(runs: &[PathBuf], column: &str, points: usize) -> anyhow::Result<Series> {
@@ -122,19 +125,29 @@ fn series(runs: &[PathBuf], column: &str, points: usize) -> anyhow::Result<Serie
     Ok(groups
         .iter()
         .map(|(name, curves)| {
-            let rows = grid
-                .iter()
-                .map(|&x| {
-                    let ys: Vec<f64> = curves.iter().map(|c| at(c, x)).collect();
-                    let mean = ys.iter().sum::<f64>() / ys.len() as f64;
-                    let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
-                    let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    (x, mean, lo, hi)
-                })
-                .collect();
-            (format!("{name} ({} run{})", curves.len(), if curves.len() == 1 { "" } else { "s" }), rows)
+            (format!("{name} ({} run{})", curves.len(), if curves.len() == 1 { "" } else { "s" }), rows(curves, &grid))
         })
         .collect())
+}
+
+/// The mean and min–max of one config's curves (one per seed) on the points of `grid` they
+/// cover, ending at the last step any of them logged: a run is not extended past its own end (a
+/// 50k-step run beside a 100k-step one stops at 50k), and at each point only the runs that got
+/// that far are taken.
+fn rows(curves: &[Vec<(f64, f64)>], grid: &[f64]) -> Vec<Row> {
+    let end = |c: &Vec<(f64, f64)>| c.last().map_or(f64::NEG_INFINITY, |p| p.0);
+    let last = curves.iter().map(end).fold(f64::NEG_INFINITY, f64::max);
+    let mut xs: Vec<f64> = grid.iter().copied().filter(|&x| x < last).collect();
+    xs.push(last);
+    xs.iter()
+        .map(|&x| {
+            let ys: Vec<f64> = curves.iter().filter(|c| end(c) >= x).map(|c| at(c, x)).collect();
+            let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+            let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (x, mean, lo, hi)
+        })
+        .collect()
 }
 
 /// Draws episode return against steps, and below it episode cost with the limit as a dashed line
@@ -223,4 +236,27 @@ where
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_config_s_curve_ends_where_its_runs_end() {
+        let grid: Vec<f64> = (0..=10).map(|i| i as f64 * 10.0).collect(); // 0, 10, …, 100
+                                                                          // One config whose seeds stopped at 50 and 45.
+        let short = [vec![(0.0, 0.0), (50.0, 10.0)], vec![(0.0, 2.0), (45.0, 2.0)]];
+        let r = rows(&short, &grid);
+        assert_eq!(r.iter().map(|r| r.0).collect::<Vec<_>>(), [0.0, 10.0, 20.0, 30.0, 40.0, 50.0]);
+        assert_eq!(r[0], (0.0, 1.0, 0.0, 2.0));
+        assert_eq!(r[2], (20.0, 3.0, 2.0, 4.0)); // (4 + 2) / 2
+                                                 // Past 45 only the seed that got to 50 is left.
+        assert_eq!(r[5], (50.0, 10.0, 10.0, 10.0));
+        // The last logged step is a point even off the grid.
+        let r = rows(&[vec![(0.0, 1.0), (33.0, 1.0)]], &grid);
+        assert_eq!(r.iter().map(|r| r.0).collect::<Vec<_>>(), [0.0, 10.0, 20.0, 30.0, 33.0]);
+        // A run reaching the grid's end is drawn to it.
+        assert_eq!(rows(&[vec![(5.0, 1.0), (100.0, 3.0)]], &grid).last(), Some(&(100.0, 3.0, 3.0, 3.0)));
+    }
 }
