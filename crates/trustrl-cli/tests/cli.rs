@@ -67,6 +67,29 @@ fn check_parity_fails_on_a_mismatch() {
 }
 
 #[test]
+fn check_parity_fails_on_a_file_that_compares_nothing() {
+    let text = std::fs::read_to_string(parity("CartPole-v1.json")).unwrap();
+    let mut no_steps: serde_json::Value = serde_json::from_str(&text).unwrap();
+    no_steps["episodes"] = serde_json::json!([no_steps["episodes"][0]]);
+    no_steps["episodes"][0]["steps"] = serde_json::json!([]);
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, doc, says) in [
+        ("no-episodes.json", serde_json::json!({"env": "CartPole-v1", "episodes": []}), "no episodes to replay"),
+        ("no-steps.json", no_steps, "no steps recorded"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, doc.to_string()).unwrap();
+        let o = trustrl(&["check-parity", path.to_str().unwrap()]);
+        assert_eq!(o.code, 1, "{name}: {}{}", o.stdout, o.stderr);
+        let first = o.stdout.lines().next().unwrap_or_default();
+        assert!(first.starts_with("FAIL") && first.contains(path.to_str().unwrap()) && first.contains(says), "{first}");
+        assert!(o.stdout.lines().last().unwrap().starts_with("MISMATCH"), "{}", o.stdout);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bench_env_prints_json_with_steps_per_s() {
     let o = trustrl(&["bench", "env", "CartPole-v1", "--steps", "20000", "--json"]);
     assert_eq!(o.code, 0, "{}", o.stderr);
@@ -80,15 +103,11 @@ fn bench_env_prints_json_with_steps_per_s() {
 }
 
 #[test]
-fn bad_arguments_give_one_line_and_exit_2() {
+fn bad_arguments_exit_2_with_one_line_past_the_parser() {
     for args in [
         &["bench", "env", "CartPole-v9"][..],
         &["bench", "env", "CartPole-v1", "--envs", "0"],
-        &["bench", "env", "CartPole-v1", "--stepz", "3"],
-        &["bench", "env", "CartPole-v1", "--steps", "many"],
         &["check-parity", "/no/such/file.json"],
-        &["check-parity"],
-        &["frobnicate"],
     ] {
         let o = trustrl(args);
         assert_eq!(o.code, 2, "{args:?}: {}{}", o.stdout, o.stderr);
@@ -96,6 +115,60 @@ fn bad_arguments_give_one_line_and_exit_2() {
     }
     let o = trustrl(&["bench", "env", "CartPole-v9"]);
     assert!(o.stderr.contains("CartPole-v9") && o.stderr.contains("CartPole-v1"), "{}", o.stderr);
+}
+
+#[test]
+fn command_line_errors_show_clap_s_whole_message_and_exit_2() {
+    // (arguments, what the message must say)
+    let cases: [(&[&str], &[&str]); 5] = [
+        (&["plot", "/some/run"], &["required", "--out <OUT>", "Usage: trustrl plot"]),
+        (&["check-parity"], &["required", "<FILES>...", "Usage: trustrl check-parity"]),
+        (&["evns"], &["unrecognized subcommand", "similar subcommand exists: 'envs'", "Usage:"]),
+        (&["bench", "env", "CartPole-v1", "--stepz", "3"], &["similar argument exists: '--steps'", "Usage:"]),
+        (&["bench", "env", "CartPole-v1", "--steps", "many"], &["invalid value 'many'", "--steps"]),
+    ];
+    for (args, says) in cases {
+        let o = trustrl(args);
+        assert_eq!(o.code, 2, "{args:?}: {}{}", o.stdout, o.stderr);
+        for s in says {
+            assert!(o.stderr.contains(s), "{args:?}: no {s:?} in {}", o.stderr);
+        }
+        assert!(o.stdout.is_empty(), "{args:?}: {}", o.stdout);
+    }
+}
+
+/// Runs `trustrl` with stdout a pipe whose reading end is closed before it starts (as when `head`
+/// has exited), so its first write to stdout fails with a broken pipe.
+fn trustrl_into_closed_pipe(args: &[&str]) -> Out {
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_trustrl"))
+        .args(args)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("run trustrl");
+    Out {
+        code: o.status.code().unwrap_or(-1),
+        stdout: String::new(),
+        stderr: String::from_utf8_lossy(&o.stderr).into(),
+    }
+}
+
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    let cartpole = parity("CartPole-v1.json");
+    for args in [
+        &["envs"][..],
+        &["envs", "--json"],
+        &["check-parity", &cartpole],
+        &["bench", "env", "CartPole-v1", "--steps", "1000", "--json"],
+        &["bench", "env", "CartPole-v1", "--steps", "1000"],
+        &["--help"],
+    ] {
+        let o = trustrl_into_closed_pipe(args);
+        assert_eq!((o.code, o.stderr.as_str()), (0, ""), "{args:?}");
+    }
 }
 
 #[test]
@@ -263,5 +336,43 @@ fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
     assert!(png.exists());
     let o = trustrl(&["study", "/no/such.toml", "--out", out.to_str().unwrap()]);
     assert_eq!(o.code, 2, "{}", o.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_and_export_refuse_a_malformed_policy_with_exit_2() {
+    use trustrl_learn::export::{write_policy, ActionHead};
+    use trustrl_nn::{Activation, Mlp};
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-policy-{}", std::process::id()));
+    let (d, out) = (dir.to_str().unwrap(), dir.join("exported"));
+    let net = |inputs: usize| {
+        let mut net = Mlp::<f32>::new(&[inputs, 8, 1], &[Activation::Tanh, Activation::Identity]).unwrap();
+        net.params.iter_mut().enumerate().for_each(|(i, p)| *p = (i as f32 * 0.37).sin());
+        net
+    };
+    let clip = |low: Vec<f32>, high: Vec<f32>| ActionHead::Clip { low, high };
+    write_policy(&dir, "Pendulum-v1", &net(3), &clip(vec![-2.0], vec![2.0]), None).unwrap();
+    let o = trustrl(&["eval", d, "--episodes", "1", "--json"]);
+    assert_eq!(o.code, 0, "a valid policy evaluates: {}", o.stderr);
+    let o = trustrl_into_closed_pipe(&["eval", d, "--episodes", "1"]);
+    assert_eq!((o.code, o.stderr.as_str()), (0, ""));
+    let cases = [
+        (net(3), clip(vec![2.0], vec![-2.0]), "policy.json: action bound 0: low 2 > high -2"),
+        (net(3), clip(vec![], vec![]), "policy.json: action `low` has 0 values, Pendulum-v1's actions"),
+        (
+            net(4),
+            clip(vec![-2.0], vec![2.0]),
+            "policy.safetensors: tensor `layers.0.weight` has shape [8, 4], expected [8, 3]",
+        ),
+    ];
+    for (net, head, says) in cases {
+        write_policy(&dir, "Pendulum-v1", &net, &head, None).unwrap();
+        for args in [&["eval", d, "--episodes", "1"][..], &["export", d, "--out", out.to_str().unwrap()]] {
+            let o = trustrl(args);
+            assert_eq!(o.code, 2, "{args:?} {says}: {}{}", o.stdout, o.stderr);
+            assert!(o.stderr.contains(says) && !o.stderr.contains("panicked"), "{args:?}: {}", o.stderr);
+            assert_eq!(o.stderr.trim().lines().count(), 1, "{}", o.stderr);
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

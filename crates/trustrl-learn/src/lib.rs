@@ -66,4 +66,8 @@ pub enum LearnError {
     /// Training produced a non-finite quantity; the run stopped, keeping its last good checkpoint.
     #[error("training diverged: {quantity} is not finite at step {step}")]
     Diverged { quantity: String, step: u64 },
+    /// An exported policy that cannot be used as it is: `file` is `policy.json` or
+    /// `policy.safetensors` (with its folder), `message` says what is wrong.
+    #[error("{file}: {message}")]
+    Policy { file: String, message: String },
 }

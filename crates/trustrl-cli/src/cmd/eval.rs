@@ -23,17 +23,17 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if !a.run.join("policy.json").exists() {
         return usage(format!("{} holds no exported policy (policy.json)", a.run.display()));
     }
-    let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run)?;
+    let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run).map_err(super::policy_arg_error)?;
     let env = doc["env"].as_str().unwrap_or_default().to_string();
     let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({"env": env, "eval_mean_return": mean, "eval_std_return": std,
                 "eval_mean_cost": cost, "eval_episodes": a.episodes})
-        );
+        )?;
     } else {
-        println!("{env}: return {mean:.1} ± {std:.1}, cost {cost:.2}, over {} deterministic episodes", a.episodes);
+        outln!("{env}: return {mean:.1} ± {std:.1}, cost {cost:.2}, over {} deterministic episodes", a.episodes)?;
     }
     Ok(ExitCode::SUCCESS)
 }
