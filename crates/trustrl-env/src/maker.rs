@@ -145,6 +145,18 @@ impl EnvConfig {
     }
 }
 
+impl From<&str> for EnvConfig {
+    fn from(id: &str) -> Self {
+        EnvConfig::new(id)
+    }
+}
+
+impl From<&EnvConfig> for EnvConfig {
+    fn from(c: &EnvConfig) -> Self {
+        c.clone()
+    }
+}
+
 impl std::fmt::Display for EnvConfig {
     /// The ID, followed by what differs from its defaults (`Pendulum-v1 {g=9.81; rescale_action}`).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

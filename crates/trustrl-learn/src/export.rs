@@ -1,7 +1,9 @@
 //! Framework-neutral policy export: `policy.safetensors` + `policy.json` (format `trustrl-policy/1`).
 //!
 //! `policy.json`:
-//! - `format`: `"trustrl-policy/1"`; `env`: the environment ID;
+//! - `format`: `"trustrl-policy/1"`; `env`: the environment ID; `env_spec` (only where the run's
+//!   `[env]` table declares more than the ID: physical parameters, options, a time limit, wrappers)
+//!   that table, whose wrappers act between this policy and the environment;
 //! - `observation.normalize`: `null`, or `{mean, var, epsilon, clip}` applied as
 //!   `clip((obs − mean) / sqrt(var + epsilon), −clip, clip)`;
 //! - `layers`: in order, `{weight, bias, activation}` with tensor names (weight shape `[out, in]`,
@@ -18,6 +20,7 @@ use safetensors::{Dtype, SafeTensors};
 use serde_json::{json, Value};
 use std::path::Path;
 use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
+use trustrl_env::EnvConfig;
 use trustrl_env::Space;
 use trustrl_nn::{Activation, Mlp};
 
@@ -38,7 +41,7 @@ fn err(e: impl std::fmt::Display) -> LearnError {
 /// Writes `policy.safetensors` and `policy.json` for `net` into `dir`.
 pub fn write_policy(
     dir: &Path,
-    env: &str,
+    env: impl Into<EnvConfig>,
     net: &Mlp<f32>,
     action: &ActionHead,
     normalize: Option<&ObsNormStats>,
@@ -70,15 +73,19 @@ pub fn write_policy(
         ActionHead::Tanh { low, high } => json!({"kind": "tanh", "low": low, "high": high}),
         ActionHead::Clip { low, high } => json!({"kind": "clip", "low": low, "high": high}),
     };
-    let doc = json!({
+    let env: EnvConfig = env.into();
+    let mut doc = json!({
         "format": FORMAT,
-        "env": env,
+        "env": env.id,
         "observation": {"normalize": normalize.map(|n| json!({
             "mean": n.rms.mean, "var": n.rms.var, "epsilon": n.epsilon, "clip": n.clip,
         }))},
         "layers": layers,
         "action": action,
     });
+    if !env.is_bare() {
+        doc["env_spec"] = serde_json::to_value(&env).map_err(err)?;
+    }
     crate::files::write_atomic(&dir.join("policy.json"), serde_json::to_string_pretty(&doc).map_err(err)?.as_bytes())?;
     Ok(())
 }
@@ -114,8 +121,9 @@ fn bad(file: &Path, message: impl std::fmt::Display) -> LearnError {
 pub fn load_policy(dir: &Path) -> Result<(Value, crate::policy::Policy), LearnError> {
     let json = dir.join("policy.json");
     let doc = read_doc(&json)?;
-    let id = doc["env"].as_str().ok_or_else(|| bad(&json, "no `env` (the environment ID)"))?;
-    let env = trustrl_env::make(id).map_err(|e| bad(&json, e))?;
+    let spec = env_spec(&json, &doc)?;
+    let id = spec.id.as_str();
+    let env = trustrl_env::Registry::builtin().make(&spec).map_err(|e| bad(&json, e))?;
     let obs = env.observation_space().flat_dim();
     let (head, outputs, why_out) = action_head(&json, &doc["action"], id, env.action_space())?;
     let ends = Ends { input: obs, why_in: format!("{id} observations have {obs} values"), output: outputs, why_out };
@@ -123,6 +131,18 @@ pub fn load_policy(dir: &Path) -> Result<(Value, crate::policy::Policy), LearnEr
     let normalize = normalization(&json, &doc, obs)?;
     let policy = crate::policy::Policy::new(net, normalize, head);
     Ok((doc, policy))
+}
+
+/// The environment a `policy.json` was trained on: `env_spec` (the run's `[env]` table, written
+/// when it declares more than an ID), else the ID `env`.
+pub fn env_spec(json: &Path, doc: &Value) -> Result<EnvConfig, LearnError> {
+    match doc.get("env_spec") {
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| bad(json, format!("`env_spec`: {e}"))),
+        None => {
+            let id = doc["env"].as_str().ok_or_else(|| bad(json, "no `env` (the environment ID)"))?;
+            Ok(EnvConfig::new(id))
+        }
+    }
 }
 
 /// The action head of `policy.json`, checked against the environment's action space, with the number

@@ -84,17 +84,17 @@ pub fn run(b: Bench) -> anyhow::Result<ExitCode> {
 }
 
 fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
-    use trustrl_learn::sac::{Sac, SacConfig, SacRun};
-    use trustrl_learn::td3::{Td3, Td3Config, Td3Run};
+    use trustrl_learn::offpolicy::sac::{Sac, SacConfig, SacRun};
+    use trustrl_learn::offpolicy::td3::{Td3, Td3Config, Td3Run};
     if a.steps == 0 || a.width == 0 || a.batch == 0 {
         return usage("--steps, --width and --batch must be positive");
     }
     let roof = trustrl_nn::bench::gemm_gflops(256, 1.0);
+    let pendulum = trustrl_env::EnvMaker::builtin("Pendulum-v1".into())?;
     let mut rows = Vec::new();
     for threads in [1, 2] {
         let cfg = SacConfig { hidden: vec![a.width; 2], batch_size: a.batch, threads, ..SacConfig::default() };
-        let mut agent = Sac::new(cfg, 3, 1, 0)?;
-        let mut run = SacRun::new(&mut agent, "Pendulum-v1", 1_000_000, 0)?;
+        let mut run = SacRun::new(Sac::new(cfg, 3, 1, 0)?, &pendulum, 1_000_000, 0)?;
         run.fill_random(2_000)?;
         run.train_steps(20)?; // warm-up
         let t = Instant::now();
@@ -108,8 +108,7 @@ fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
             flops / s / 1e9,
         ));
         let cfg = Td3Config { batch_size: a.batch, threads, ..Td3Config::default() };
-        let mut agent = Td3::new(cfg, 3, 1, 0)?;
-        let mut run = Td3Run::new(&mut agent, "Pendulum-v1", 1_000_000, 0)?;
+        let mut run = Td3Run::new(Td3::new(cfg, 3, 1, 0)?, &pendulum, 1_000_000, 0)?;
         run.fill_random(2_000)?;
         run.train_steps(20)?;
         let t = Instant::now();

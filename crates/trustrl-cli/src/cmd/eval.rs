@@ -24,8 +24,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         return usage(format!("{} holds no exported policy (policy.json)", a.run.display()));
     }
     let (doc, mut policy) = trustrl_learn::export::load_policy(&a.run).map_err(super::policy_arg_error)?;
-    let env = doc["env"].as_str().unwrap_or_default().to_string();
-    let (mean, std, cost) = evaluate(&mut policy, &env, a.episodes, a.seed)?;
+    // The environment the policy was trained on, wrappers included.
+    let spec = trustrl_learn::export::env_spec(&a.run.join("policy.json"), &doc).map_err(super::policy_arg_error)?;
+    let env = spec.to_string();
+    let maker = trustrl_env::EnvMaker::builtin(spec)?;
+    let (mean, std, cost) = evaluate(&mut policy, &maker, a.episodes, a.seed)?;
     if a.json {
         outln!(
             "{}",

@@ -86,7 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                 if a.reuse && dir.join("summary.json").exists() {
                     continue;
                 }
-                match trustrl_learn::run::train(cfg, dir, |_| {}) {
+                match trustrl_learn::runner::train(cfg, dir, |_| {}) {
                     Ok(sm) => eprintln!(
                         "{name} seed {seed}: eval return {:.2}, cost {:.1}; {:.0} s",
                         sm.eval_mean_return, sm.eval_mean_cost, sm.wall_clock_s
@@ -106,9 +106,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         grid.iter().map(|(name, seed, _, dir)| analyze(dir, name, *seed, a.cost_limit)).collect::<Result<_, _>>()?;
     if let Some(episodes) = a.eval_episodes {
         for (r, (_, _, cfg, dir)) in results.iter_mut().zip(&grid) {
-            let (_, mut policy) = trustrl_learn::export::load_policy(dir)?;
+            let (_, mut policy) = trustrl_learn::export::load_policy(dir).map_err(super::policy_arg_error)?;
             let seed = 3_000_000 + 1000 * r.seed;
-            (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &cfg.env, episodes, seed)?;
+            let env = trustrl_env::EnvMaker::builtin(cfg.env.clone())?;
+            (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &env, episodes, seed)?;
         }
     }
     let stats = statistics(&results, &bootstrap, a.bootstrap_seed);
@@ -118,7 +119,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&json)?)?;
     let dirs: Vec<PathBuf> = grid.iter().map(|g| g.3.clone()).collect();
     crate::cmd::plot::draw(&dirs, &a.out.join("study.png"), 100, Some(a.cost_limit))?;
-    println!("{table}");
-    println!("wrote {} (study.md, study.json, study.png)", a.out.display());
+    outln!("{table}")?;
+    outln!("wrote {} (study.md, study.json, study.png)", a.out.display())?;
     Ok(ExitCode::SUCCESS)
 }

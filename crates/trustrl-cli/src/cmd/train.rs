@@ -21,9 +21,13 @@ pub struct Args {
     /// Seed (overrides the config's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run folder; default `runs/<config name>-s<seed>`.
+    /// Run folder; default `runs/<config name>-s<seed>`. A folder that already holds files is
+    /// refused (continue it with --resume, or replace it with --force).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the earlier run in the run folder (only a run's own files are removed).
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Override a config key, e.g. --set ppo.n_envs=4 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -53,13 +57,19 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         (None, Some(o)) => o,
         (None, None) => PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)),
     };
-    let opts = trustrl_learn::run::RunOptions { resume: a.resume.is_some(), stop_at: a.stop_at };
-    let total = cfg.total_timesteps;
+    let opts = trustrl_learn::runner::RunOptions {
+        resume: a.resume.is_some(),
+        force: a.force,
+        stop_at: a.stop_at,
+        ..Default::default()
+    };
     // A live progress line on a terminal; elsewhere a line every tenth of the run.
     let tty = std::io::stderr().is_terminal();
     let (mut recent, mut next_report, mut last_draw) =
-        (std::collections::VecDeque::new(), total / 10, std::time::Instant::now());
-    let outcome = trustrl_learn::run::run(&cfg, &out, &opts, |s| {
+        (std::collections::VecDeque::new(), 0, std::time::Instant::now());
+    let outcome = trustrl_learn::runner::run(&cfg, &out, &opts, |s| {
+        // Against the steps the run will take: whole rollouts may pass total_timesteps (SB3's rule).
+        let total = s.planned_timesteps;
         let sps = s.steps_per_s;
         if !s.episode_return.is_nan() {
             recent.push_back(s.episode_return);
@@ -79,27 +89,30 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             last_draw = std::time::Instant::now();
         } else if !tty && s.timesteps >= next_report {
             eprintln!("{line}");
-            next_report += total / 10;
+            next_report = s.timesteps + total / 10;
         }
     })
     .map_err(|e| match e {
-        LearnError::Config(m) => anyhow::Error::new(crate::UsageError(m)),
+        LearnError::Config(_) | LearnError::RunFolder(_) => anyhow::Error::new(crate::UsageError(e.to_string())),
+        LearnError::Env(trustrl_env::EnvError::InvalidConfig(_) | trustrl_env::EnvError::UnknownEnv { .. }) => {
+            anyhow::Error::new(crate::UsageError(format!("{}: {e}", config_path.display())))
+        }
         other => other.into(),
     })?;
     if tty {
         eprintln!();
     }
     let summary = match outcome {
-        trustrl_learn::run::Outcome::Finished(s) => s,
-        trustrl_learn::run::Outcome::Stopped { timesteps } => {
-            println!(
+        trustrl_learn::runner::Outcome::Finished(s) => s,
+        trustrl_learn::runner::Outcome::Stopped { timesteps } => {
+            outln!(
                 "stopped after {timesteps} steps with a checkpoint; continue with: trustrl train --resume {}",
                 out.display()
-            );
+            )?;
             return Ok(ExitCode::SUCCESS);
         }
     };
-    println!(
+    outln!(
         "{} {} seed {}: eval return {:.1} ± {:.1} over {} episodes; {} steps in {:.2} s ({:.0} steps/s); run folder {}",
         summary.algo,
         summary.env,
@@ -111,6 +124,6 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         summary.wall_clock_s,
         summary.steps_per_s,
         out.display()
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }

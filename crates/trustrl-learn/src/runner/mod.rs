@@ -468,7 +468,7 @@ fn drive(
         p.normalize.clone_from(&best.normalize);
     }
     if let Greedy::Policy(p) = &greedy {
-        export::write_policy(out, &cfg.env.id, &p.net, &p.head, p.normalize.as_ref())?;
+        export::write_policy(out, &cfg.env, &p.net, &p.head, p.normalize.as_ref())?;
     }
     let (mean, std, cost) = greedy.evaluate(env, cfg.eval_episodes, eval_seed)?;
     let env_steps = learner.timesteps();
