@@ -283,7 +283,7 @@ impl<'a> DqnRun<'a> {
             grads: vec![0.0; agent.q.num_params()],
         };
         Ok(DqnRun {
-            buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d, 1),
+            buf: ReplayBuffer::new(agent.cfg.buffer_size.min(total_timesteps as usize).max(1), d, 1)?,
             agent,
             env,
             rng: rand_pcg::Pcg64Mcg::seed_from_u64(seed ^ 0xD0_0D),

@@ -29,6 +29,7 @@
 //! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
 //! [`distributions::SquashedGaussian`].
 
+mod alloc;
 pub mod checkpoint;
 pub mod config;
 pub mod distributions;

@@ -142,7 +142,7 @@ impl Collector {
         let mut obs = vec![0.0; d];
         env.reset_into(Some(seed), &mut obs)?;
         Ok(Collector {
-            buf: ReplayBuffer::new(buffer_size.min(total_timesteps as usize), d, scale.dim()),
+            buf: ReplayBuffer::new(buffer_size.min(total_timesteps as usize), d, scale.dim())?,
             env_action: vec![0.0; scale.dim()],
             scale,
             env,

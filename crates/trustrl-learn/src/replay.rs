@@ -2,6 +2,7 @@
 //! allocated once, sampled uniformly with replacement. Only termination is stored as "done":
 //! truncated transitions keep bootstrapping from their next observation.
 
+use crate::alloc::{checked_len, try_vec};
 use crate::checkpoint::{Array, Checkpoint};
 use crate::LearnError;
 use rand::Rng;
@@ -24,21 +25,25 @@ pub struct ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+    /// An empty buffer of `capacity` transitions (at least 1); an error, not an abort, when the
+    /// memory cannot be had (the capacity is the user's `buffer_size`).
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Result<Self, LearnError> {
         let capacity = capacity.max(1);
-        ReplayBuffer {
+        let what = |part: &str| format!("the replay buffer's {part} ({capacity} transitions; lower buffer_size)");
+        let floats = |dim: usize, part: &str| try_vec(checked_len(capacity, dim, &what(part))?, 0.0, &what(part));
+        Ok(ReplayBuffer {
             obs_dim,
             act_dim,
             capacity,
             len: 0,
             next: 0,
-            obs: vec![0.0; capacity * obs_dim],
-            next_obs: vec![0.0; capacity * obs_dim],
-            actions: vec![0.0; capacity * act_dim],
-            rewards: vec![0.0; capacity],
-            costs: vec![0.0; capacity],
-            terminated: vec![false; capacity],
-        }
+            obs: floats(obs_dim, "observations")?,
+            next_obs: floats(obs_dim, "next observations")?,
+            actions: floats(act_dim, "actions")?,
+            rewards: floats(1, "rewards")?,
+            costs: floats(1, "costs")?,
+            terminated: try_vec(capacity, false, &what("flags"))?,
+        })
     }
     pub fn len(&self) -> usize {
         self.len
@@ -121,7 +126,7 @@ mod tests {
 
     #[test]
     fn keeps_the_newest_and_truncation_is_not_done() {
-        let mut b = ReplayBuffer::new(3, 1, 2);
+        let mut b = ReplayBuffer::new(3, 1, 2).unwrap();
         for i in 0..5 {
             b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, 0.5 * i as f32, &[i as f32 + 1.0], i == 4);
         }
@@ -136,11 +141,11 @@ mod tests {
         assert_eq!((o, a, n), ([3.0, 4.0], [3.0, -3.0, 4.0, -4.0], [4.0, 5.0]));
         let mut ck = Checkpoint::new();
         b.save(&mut ck, "r");
-        let mut back = ReplayBuffer::new(3, 1, 2);
+        let mut back = ReplayBuffer::new(3, 1, 2).unwrap();
         back.load(&ck, "r").unwrap();
         assert_eq!(back.costs, b.costs);
         assert_eq!(back.cost(0), 1.5, "slot 0 holds transition 3");
         assert_eq!((back.obs, back.actions, back.len, back.next), (b.obs, b.actions, b.len, b.next));
-        assert!(ReplayBuffer::new(4, 1, 2).load(&ck, "r").is_err(), "another capacity is refused");
+        assert!(ReplayBuffer::new(4, 1, 2).unwrap().load(&ck, "r").is_err(), "another capacity is refused");
     }
 }
