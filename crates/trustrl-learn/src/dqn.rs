@@ -7,6 +7,7 @@
 //! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
 
 use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::config::{Keys, MAX_PER_UNIT, POSITIVE, UNIT, UNIT_POSITIVE};
 pub use crate::replay::ReplayBuffer;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
@@ -18,37 +19,38 @@ use trustrl_nn::{clip_grad_norm, polyak_update, Activation, Adam, Mlp, Workspace
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
-    /// Adam learning rate; default 1e-4.
+    /// Adam learning rate, in (0, 1e6]; default 1e-4.
     pub learning_rate: f64,
     /// Learning-rate schedule (`linear`: to 0 over training, the zoo's `lin_X`); default constant.
     pub learning_rate_schedule: crate::ppo::Schedule,
-    /// Replay capacity in transitions (oldest overwritten); default 1,000,000.
+    /// Replay capacity in transitions (oldest overwritten), in [1, 2^31]; default 1,000,000.
     pub buffer_size: usize,
-    /// Steps of uniformly random actions before learning starts; default 100.
+    /// Steps of uniformly random actions before learning starts (any u64); default 100.
     pub learning_starts: u64,
-    /// Minibatch size; default 32.
+    /// Minibatch size, in [1, min(2^20, buffer_size)]; default 32.
     pub batch_size: usize,
-    /// Target update coefficient (1 = hard copy); default 1.
+    /// Target update coefficient (1 = hard copy), in (0, 1]; default 1.
     pub tau: f64,
-    /// Discount factor; default 0.99.
+    /// Discount factor, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// Environment steps between training phases; default 4.
+    /// Environment steps between training phases, at least 1; default 4.
     pub train_freq: u64,
-    /// Gradient steps per training phase; default 1.
+    /// Gradient steps per training phase, in [1, 10,000]; default 1.
     pub gradient_steps: usize,
-    /// Environment steps between target updates; default 10,000.
+    /// Environment steps between target updates, at least 1; default 10,000.
     pub target_update_interval: u64,
-    /// Fraction of training over which ε decays linearly; default 0.1.
+    /// Fraction of training over which ε decays linearly, in [0, 1]; default 0.1.
     pub exploration_fraction: f64,
-    /// ε at the start; default 1.
+    /// ε at the start, in [0, 1]; default 1.
     pub exploration_initial_eps: f64,
-    /// ε after the decay; default 0.05.
+    /// ε after the decay, in [0, 1]; default 0.05.
     pub exploration_final_eps: f64,
-    /// Global gradient-norm clip; default 10.
+    /// Global gradient-norm clip, in (0, 1e6]; default 10.
     pub max_grad_norm: f64,
     /// Use the Double-DQN target; default false.
     pub double_dqn: bool,
-    /// Hidden widths of the Q-network (ReLU); default [64, 64].
+    /// Hidden widths of the Q-network (ReLU), capped as [`crate::ppo::PpoConfig::hidden`];
+    /// default [64, 64].
     pub hidden: Vec<usize>,
 }
 
@@ -76,33 +78,22 @@ impl Default for DqnConfig {
 }
 
 impl DqnConfig {
+    /// Checks every setting; errors name the key (`dqn.gamma`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("dqn.{k}: {why}")));
-        if self.buffer_size == 0 {
-            return bad("buffer_size", "must be at least 1");
-        }
-        if self.batch_size == 0 {
-            return bad("batch_size", "must be at least 1");
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return bad("tau", "must be in (0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if self.train_freq == 0 || self.target_update_interval == 0 {
-            return bad("train_freq", "train_freq and target_update_interval must be at least 1");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            return bad("learning_rate", "must be positive");
-        }
-        if !(0.0..=1.0).contains(&self.exploration_fraction) {
-            return bad("exploration_fraction", "must be in [0, 1]");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
-        }
-        Ok(())
+        let k = Keys("dqn");
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.replay(self.buffer_size, self.batch_size)?;
+        k.float("tau", self.tau, UNIT_POSITIVE)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        // A training phase ends at the run's last step, so a huge `train_freq` cannot hang one.
+        k.int("train_freq", self.train_freq, 1..=u64::MAX)?;
+        k.int("gradient_steps", self.gradient_steps as u64, 1..=MAX_PER_UNIT)?;
+        k.int("target_update_interval", self.target_update_interval, 1..=u64::MAX)?;
+        k.float("exploration_fraction", self.exploration_fraction, UNIT)?;
+        k.float("exploration_initial_eps", self.exploration_initial_eps, UNIT)?;
+        k.float("exploration_final_eps", self.exploration_final_eps, UNIT)?;
+        k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
+        k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)
     }
 }
 

@@ -13,6 +13,7 @@
 //!
 //! Both refuse a non-finite cost with an error instead of silently poisoning λ (OmniSafe PR #385).
 
+use crate::config::{Keys, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SMOOTHING};
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -32,15 +33,15 @@ pub enum LambdaOptimizer {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LagrangeConfig {
-    /// The limit d on the expected episode cost; default 25.
+    /// The limit d on the expected episode cost, in [0, 1e6]; default 25.
     pub cost_limit: f64,
-    /// λ at the start; default 0.001.
+    /// λ at the start, in [0, 1e6]; default 0.001.
     pub lambda_init: f64,
-    /// Step size; default 0.035.
+    /// Step size, in (0, 1e6]; default 0.035.
     pub lr: f64,
     /// Optimizer; default adam.
     pub optimizer: LambdaOptimizer,
-    /// Upper clamp of λ; default none.
+    /// Upper clamp of λ, in [0, 1e6]; default none.
     pub lambda_max: Option<f64>,
 }
 
@@ -61,15 +62,13 @@ impl LagrangeConfig {
             lambda_max: None,
         }
     }
+    /// Checks every setting; errors name the key (`lagrange.lr`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let finite = [self.cost_limit, self.lambda_init, self.lr].iter().all(|v| v.is_finite());
-        if !finite || self.lambda_init < 0.0 || self.lr <= 0.0 || self.lambda_max.is_some_and(|m| m.is_nan() || m < 0.0)
-        {
-            return Err(LearnError::Config(
-                "lagrange: cost_limit, lambda_init >= 0 and lr > 0 must be finite; lambda_max >= 0".into(),
-            ));
-        }
-        Ok(())
+        let k = Keys("lagrange");
+        k.float("cost_limit", self.cost_limit, NON_NEGATIVE)?;
+        k.float("lambda_init", self.lambda_init, NON_NEGATIVE)?;
+        k.float("lr", self.lr, POSITIVE)?;
+        k.opt_float("lambda_max", self.lambda_max, NON_NEGATIVE)
     }
 }
 
@@ -127,24 +126,40 @@ impl Lagrange {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PidConfig {
-    /// The cost limit d; default 25.
+    /// The cost limit d, in [0, 1e6]; default 25.
     pub cost_limit: f64,
-    /// Proportional gain; default 0.1.
+    /// Proportional gain, in [0, 1e6]; default 0.1.
     pub kp: f64,
-    /// Integral gain; default 0.01.
+    /// Integral gain, in [0, 1e6]; default 0.01.
     pub ki: f64,
-    /// Derivative gain; default 0.01.
+    /// Derivative gain, in [0, 1e6]; default 0.01.
     pub kd: f64,
-    /// Updates between the cost and the delayed cost of the derivative term; default 10.
+    /// Updates between the cost and the delayed cost of the derivative term, in [1, 10,000];
+    /// default 10.
     pub d_delay: usize,
     /// EMA coefficient of the proportional term's violation (the weight on the previous value:
-    /// `P ← α·P + (1 − α)·Δ`); default 0.95. At 0.95 the P term lags ~20 updates, a large share of a
+    /// `P ← α·P + (1 − α)·Δ`), in [0, 1); default 0.95. At 0.95 the P term lags ~20 updates, a large share of a
     /// run with few multiplier updates (SafetyPointGoal's 250 use 0.8).
     pub delta_p_ema_alpha: f64,
-    /// EMA coefficient of the derivative term's cost; default 0.95.
+    /// EMA coefficient of the derivative term's cost, in [0, 1); default 0.95.
     pub delta_d_ema_alpha: f64,
-    /// Upper clamp of λ; default 100.
+    /// Upper clamp of λ, in [0, 1e6]; default 100.
     pub lambda_max: f64,
+}
+
+impl PidConfig {
+    /// Checks every setting; errors name the key (`pid.kp`).
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let k = Keys("pid");
+        k.float("cost_limit", self.cost_limit, NON_NEGATIVE)?;
+        k.float("kp", self.kp, NON_NEGATIVE)?;
+        k.float("ki", self.ki, NON_NEGATIVE)?;
+        k.float("kd", self.kd, NON_NEGATIVE)?;
+        k.int("d_delay", self.d_delay as u64, 1..=MAX_PER_UNIT)?;
+        k.float("delta_p_ema_alpha", self.delta_p_ema_alpha, SMOOTHING)?;
+        k.float("delta_d_ema_alpha", self.delta_d_ema_alpha, SMOOTHING)?;
+        k.float("lambda_max", self.lambda_max, NON_NEGATIVE)
+    }
 }
 
 impl Default for PidConfig {
@@ -176,17 +191,7 @@ pub struct PidLagrangian {
 
 impl PidLagrangian {
     pub fn new(cfg: PidConfig) -> Result<Self, LearnError> {
-        let c = &cfg;
-        let ok = [c.cost_limit, c.kp, c.ki, c.kd, c.lambda_max].iter().all(|v| v.is_finite() && *v >= 0.0)
-            && (0.0..1.0).contains(&c.delta_p_ema_alpha)
-            && (0.0..1.0).contains(&c.delta_d_ema_alpha)
-            && c.d_delay >= 1;
-        if !ok {
-            return Err(LearnError::Config(
-                "pid: gains, cost_limit and lambda_max must be finite and >= 0, EMA alphas in [0, 1), d_delay >= 1"
-                    .into(),
-            ));
-        }
+        cfg.validate()?;
         Ok(PidLagrangian { cfg, integral: 0.0, delta_p: 0.0, cost_d: 0.0, cost_ds: VecDeque::from([0.0]), lambda: 0.0 })
     }
     pub fn lambda(&self) -> f64 {

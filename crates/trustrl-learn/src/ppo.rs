@@ -20,6 +20,7 @@
 //!   `r − λ·c`, before GAE; run λ with a small step size so that it moves slowest.
 
 use crate::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
+use crate::config::{Keys, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SMOOTHING, UNIT};
 use crate::distributions::{Categorical, DiagGaussian};
 use crate::gae::gae;
 use crate::lagrange::Multiplier;
@@ -27,6 +28,7 @@ use crate::LearnError;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use std::ops::Bound::{Excluded, Included, Unbounded};
 use trustrl_env::make;
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv};
 use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
@@ -67,54 +69,57 @@ pub enum OptimizerKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PpoConfig {
-    /// Environment copies stepped in parallel; default 1.
+    /// Environment copies stepped in parallel, in [1, 4096]; default 1.
     pub n_envs: usize,
-    /// Steps per copy per rollout; default 2048.
+    /// Steps per copy per rollout, at least 1, with `n_envs × n_steps` at most 2^24; default 2048.
     pub n_steps: usize,
-    /// Minibatch size; default 64.
+    /// Minibatch size, in [1, n_envs × n_steps]; default 64.
     pub batch_size: usize,
-    /// Passes over each rollout; default 10.
+    /// Passes over each rollout, in [1, 10,000]; default 10.
     pub n_epochs: usize,
-    /// Discount factor; default 0.99.
+    /// Discount factor, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// GAE λ; default 0.95.
+    /// GAE λ, in [0, 1]; default 0.95.
     pub gae_lambda: f64,
-    /// Adam learning rate; default 3e-4.
+    /// Adam learning rate, in (0, 1e6]; default 3e-4.
     pub learning_rate: f64,
     /// Learning-rate schedule; default constant.
     pub learning_rate_schedule: Schedule,
-    /// Optimizer epsilon; default 1e-5 (SB3's PPO and A2C).
+    /// Optimizer epsilon, in (0, 1e6]; default 1e-5 (SB3's PPO and A2C).
     pub adam_eps: f64,
-    /// Clip range ε of the surrogate objective; default 0.2.
+    /// Clip range ε of the surrogate objective, any finite value > 0 (a huge one disables
+    /// clipping, as A2C runs); default 0.2.
     pub clip_range: f64,
     /// Clip-range schedule; default constant.
     pub clip_range_schedule: Schedule,
-    /// Clip range of the value update around the old values; default none.
+    /// Clip range of the value update around the old values, in (0, 1e6]; default none.
     pub clip_range_vf: Option<f64>,
-    /// Entropy bonus coefficient; default 0.
+    /// Entropy bonus coefficient, in [0, 1e6]; default 0.
     pub ent_coef: f64,
-    /// Value-loss coefficient; default 0.5.
+    /// Value-loss coefficient, in [0, 1e6]; default 0.5.
     pub vf_coef: f64,
-    /// Global gradient-norm clip; default 0.5.
+    /// Global gradient-norm clip, in (0, 1e6]; default 0.5.
     pub max_grad_norm: f64,
     /// Normalize advantages per minibatch; default true.
     pub normalize_advantage: bool,
-    /// Stop an update's epochs early when the approximate KL exceeds 1.5× this; default none.
+    /// Stop an update's epochs early when the approximate KL exceeds 1.5× this, in (0, 1e6];
+    /// default none.
     pub target_kl: Option<f64>,
-    /// Hidden layer widths of both actor and critic (tanh); default [64, 64].
+    /// Hidden layer widths of both actor and critic (tanh); each in [1, 65536], at most 64 layers,
+    /// 2^26 weights between them and 2^28 activations per minibatch; default [64, 64].
     pub hidden: Vec<usize>,
     /// Optimizer; default adam.
     pub optimizer: OptimizerKind,
-    /// RMSprop's smoothing constant when `optimizer = "rmsprop"`; default 0.99.
+    /// RMSprop's smoothing constant when `optimizer = "rmsprop"`, in [0, 1); default 0.99.
     pub rmsprop_alpha: f64,
     /// Normalize observations with running statistics shared by all copies (SB3's `VecNormalize`,
     /// the zoo's `normalize: true`); exported with the policy. Default false.
     pub normalize_obs: bool,
     /// Scale rewards by the running std of the discounted return (`VecNormalize`); default false.
     pub normalize_reward: bool,
-    /// Clip of normalized observations and rewards; default 10.
+    /// Clip of normalized observations and rewards, in (0, 1e6]; default 10.
     pub normalize_clip: f64,
-    /// Initial log-std of the Gaussian head (continuous actions); default 0.
+    /// Initial log-std of the Gaussian head (continuous actions), in [-20, 20]; default 0.
     pub log_std_init: f64,
     /// Constrained learners (PPO-Lag, PPO-PID-Lag): scale the cost advantages to unit standard
     /// deviation as well as centring them, so that λ weighs cost against reward in like units;
@@ -155,34 +160,28 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
-    /// Checks values that would make training meaningless.
+    /// Checks every setting; errors name the key (`ppo.gamma`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |key: &str, why: &str| Err(LearnError::Config(format!("ppo.{key}: {why}")));
-        if self.n_envs == 0 {
-            return bad("n_envs", "must be at least 1");
-        }
-        if self.n_steps == 0 {
-            return bad("n_steps", "must be at least 1");
-        }
-        if self.batch_size == 0 || self.batch_size > self.n_envs * self.n_steps {
-            return bad("batch_size", "must be between 1 and n_envs × n_steps");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.gae_lambda) {
-            return bad("gae_lambda", "must be in [0, 1]");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            return bad("learning_rate", "must be positive");
-        }
-        if self.clip_range.is_nan() || self.clip_range <= 0.0 {
-            return bad("clip_range", "must be positive");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
-        }
-        Ok(())
+        let k = Keys("ppo");
+        let m = k.rollout(self.n_envs, self.n_steps)?;
+        k.int_note("batch_size", self.batch_size as u64, 1..=m, " (at most n_envs × n_steps)")?;
+        k.int("n_epochs", self.n_epochs as u64, 1..=MAX_PER_UNIT)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        k.float("gae_lambda", self.gae_lambda, UNIT)?;
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.float("adam_eps", self.adam_eps, POSITIVE)?;
+        k.float("clip_range", self.clip_range, (Excluded(0.0), Unbounded))?;
+        // A negative value clip would make `clamp` panic; 0 freezes the critic.
+        k.opt_float("clip_range_vf", self.clip_range_vf, POSITIVE)?;
+        k.float("ent_coef", self.ent_coef, NON_NEGATIVE)?;
+        k.float("vf_coef", self.vf_coef, NON_NEGATIVE)?;
+        k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
+        k.opt_float("target_kl", self.target_kl, POSITIVE)?;
+        // The workspaces hold max(n_envs, batch_size) rows.
+        k.network("hidden", &self.hidden, "batch_size", self.batch_size.max(self.n_envs) as u64)?;
+        k.float("rmsprop_alpha", self.rmsprop_alpha, SMOOTHING)?;
+        k.float("normalize_clip", self.normalize_clip, POSITIVE)?;
+        k.float("log_std_init", self.log_std_init, (Included(-20.0), Included(20.0)))
     }
 }
 
@@ -192,31 +191,33 @@ impl PpoConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct A2cConfig {
-    /// Environment copies; default 1.
+    /// Environment copies, in [1, 4096]; default 1.
     pub n_envs: usize,
-    /// Steps per copy per update (the n of n-step returns); default 5.
+    /// Steps per copy per update (the n of n-step returns), at least 1, with `n_envs × n_steps` at
+    /// most 2^24; default 5.
     pub n_steps: usize,
-    /// Discount; default 0.99.
+    /// Discount, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// GAE λ (1 = n-step returns); default 1.
+    /// GAE λ (1 = n-step returns), in [0, 1]; default 1.
     pub gae_lambda: f64,
-    /// Learning rate; default 7e-4.
+    /// Learning rate, in (0, 1e6]; default 7e-4.
     pub learning_rate: f64,
     /// Learning-rate schedule; default constant.
     pub learning_rate_schedule: Schedule,
-    /// Entropy coefficient; default 0.
+    /// Entropy coefficient, in [0, 1e6]; default 0.
     pub ent_coef: f64,
-    /// Value-loss coefficient; default 0.5.
+    /// Value-loss coefficient, in [0, 1e6]; default 0.5.
     pub vf_coef: f64,
-    /// Global gradient-norm clip; default 0.5.
+    /// Global gradient-norm clip, in (0, 1e6]; default 0.5.
     pub max_grad_norm: f64,
     /// RMSprop (true, SB3's default) or Adam; default true.
     pub use_rms_prop: bool,
-    /// Optimizer epsilon; default 1e-5.
+    /// Optimizer epsilon, in (0, 1e6]; default 1e-5.
     pub rms_prop_eps: f64,
     /// Normalize advantages; default false.
     pub normalize_advantage: bool,
-    /// Hidden widths of actor and critic (tanh); default [64, 64].
+    /// Hidden widths of actor and critic (tanh), capped as [`PpoConfig::hidden`] (the batch is the
+    /// whole rollout); default [64, 64].
     pub hidden: Vec<usize>,
 }
 
@@ -241,12 +242,28 @@ impl Default for A2cConfig {
 }
 
 impl A2cConfig {
+    /// Checks every setting; errors name the key (`a2c.gamma`). The on-policy configuration it
+    /// becomes then validates too.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let k = Keys("a2c");
+        let m = k.rollout(self.n_envs, self.n_steps)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        k.float("gae_lambda", self.gae_lambda, UNIT)?;
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.float("ent_coef", self.ent_coef, NON_NEGATIVE)?;
+        k.float("vf_coef", self.vf_coef, NON_NEGATIVE)?;
+        k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
+        k.float("rms_prop_eps", self.rms_prop_eps, POSITIVE)?;
+        k.network("hidden", &self.hidden, "n_steps", m)
+    }
+
     /// The on-policy learner's configuration that is A2C.
     pub fn to_on_policy(&self) -> PpoConfig {
         PpoConfig {
             n_envs: self.n_envs,
             n_steps: self.n_steps,
-            batch_size: self.n_envs * self.n_steps,
+            // Saturating: an unvalidated size then fails the PPO checks instead of overflowing.
+            batch_size: self.n_envs.saturating_mul(self.n_steps),
             n_epochs: 1,
             gamma: self.gamma,
             gae_lambda: self.gae_lambda,

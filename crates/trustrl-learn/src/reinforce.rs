@@ -6,6 +6,7 @@
 //! bootstraps from `V(final_obs)`, terminated ones do not.
 
 use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::config::{Keys, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, UNIT};
 use crate::distributions::Categorical;
 use crate::LearnError;
 use rand::SeedableRng;
@@ -17,21 +18,22 @@ use trustrl_nn::{clip_grad_norm, Activation, Adam, Mlp, Workspace};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReinforceConfig {
-    /// Episodes per update; default 8.
+    /// Episodes per update, in [1, 10,000]; default 8.
     pub episodes_per_update: usize,
-    /// Discount; default 0.99.
+    /// Discount, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// Policy learning rate (Adam); default 1e-3.
+    /// Policy learning rate (Adam), in (0, 1e6]; default 1e-3.
     pub learning_rate: f64,
-    /// Baseline learning rate (Adam); default 1e-3.
+    /// Baseline learning rate (Adam), in (0, 1e6]; default 1e-3.
     pub baseline_learning_rate: f64,
-    /// Entropy bonus; default 0.
+    /// Entropy bonus, in [0, 1e6]; default 0.
     pub ent_coef: f64,
     /// Normalize the advantages of each update; default true.
     pub normalize_advantage: bool,
-    /// Global gradient-norm clip per network; default 0.5.
+    /// Global gradient-norm clip per network, in (0, 1e6]; default 0.5.
     pub max_grad_norm: f64,
-    /// Hidden widths of policy and baseline (tanh); default [64, 64].
+    /// Hidden widths of policy and baseline (tanh), capped as [`crate::ppo::PpoConfig::hidden`];
+    /// default [64, 64].
     pub hidden: Vec<usize>,
 }
 
@@ -51,24 +53,17 @@ impl Default for ReinforceConfig {
 }
 
 impl ReinforceConfig {
+    /// Checks every setting; errors name the key (`reinforce.gamma`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("reinforce.{k}: {why}")));
-        if self.episodes_per_update == 0 {
-            return bad("episodes_per_update", "must be at least 1");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            return bad("learning_rate", "must be positive");
-        }
-        if self.baseline_learning_rate.is_nan() || self.baseline_learning_rate <= 0.0 {
-            return bad("baseline_learning_rate", "must be positive");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
-        }
-        Ok(())
+        let k = Keys("reinforce");
+        k.int("episodes_per_update", self.episodes_per_update as u64, 1..=MAX_PER_UNIT)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.float("baseline_learning_rate", self.baseline_learning_rate, POSITIVE)?;
+        k.float("ent_coef", self.ent_coef, NON_NEGATIVE)?;
+        k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
+        // A batch has at least one step per episode (its workspaces grow with the episodes' length).
+        k.network("hidden", &self.hidden, "episodes_per_update", self.episodes_per_update as u64)
     }
 }
 

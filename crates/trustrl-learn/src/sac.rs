@@ -22,6 +22,7 @@
 //! with Minimal Human Effort"; Ray et al. 2019).
 
 use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::config::{Keys, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::distributions::{SquashedGaussian, SquashedSample};
 use crate::lagrange::Multiplier;
 use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic};
@@ -34,37 +35,38 @@ use trustrl_nn::{Adam, Mlp, Workspace};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SacConfig {
-    /// Adam learning rate of actor, critics and α; default 3e-4.
+    /// Adam learning rate of actor, critics and α, in (0, 1e6]; default 3e-4.
     pub learning_rate: f64,
-    /// Replay capacity; default 1,000,000.
+    /// Replay capacity, in [1, 2^31]; default 1,000,000.
     pub buffer_size: usize,
-    /// Steps of uniformly random actions before learning; default 100.
+    /// Steps of uniformly random actions before learning (any u64); default 100.
     pub learning_starts: u64,
-    /// Minibatch size; default 256.
+    /// Minibatch size, in [1, min(2^20, buffer_size)]; default 256.
     pub batch_size: usize,
-    /// Polyak coefficient of the target critics; default 0.005.
+    /// Polyak coefficient of the target critics, in (0, 1]; default 0.005.
     pub tau: f64,
-    /// Discount; default 0.99.
+    /// Discount, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// Environment steps between training phases; default 1.
+    /// Environment steps between training phases, at least 1; default 1.
     pub train_freq: u64,
-    /// Gradient steps per training phase; default 1.
+    /// Gradient steps per training phase, in [1, 10,000]; default 1.
     pub gradient_steps: usize,
-    /// Gradient steps between target updates; default 1.
+    /// Gradient steps between target updates, at least 1; default 1.
     pub target_update_interval: usize,
-    /// A fixed entropy coefficient α; default none (tuned automatically).
+    /// A fixed entropy coefficient α, in [0, 1e6]; default none (tuned automatically).
     pub ent_coef: Option<f64>,
-    /// Initial α when tuned; default 1.
+    /// Initial α when tuned, in (0, 1e6]; default 1.
     pub ent_coef_init: f64,
-    /// Target entropy H̄ when tuned; default −(action dimension).
+    /// Target entropy H̄ when tuned, in [-1e6, 1e6]; default −(action dimension).
     pub target_entropy: Option<f64>,
-    /// Hidden widths of actor and critics (ReLU); default [256, 256].
+    /// Hidden widths of actor and critics (ReLU), capped as [`crate::ppo::PpoConfig::hidden`];
+    /// default [256, 256].
     pub hidden: Vec<usize>,
     /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
     pub threads: usize,
     /// Exploration: the policy's noise ε is redrawn every this many steps (and at episode starts), so
-    /// that exploration is correlated in time, as SB3's gSDE with `sde_sample_freq` is; default 1
-    /// (independent noise each step, plain SAC).
+    /// that exploration is correlated in time, as SB3's gSDE with `sde_sample_freq` is; at least 1;
+    /// default 1 (independent noise each step, plain SAC).
     pub noise_repeat: u64,
 }
 
@@ -91,39 +93,24 @@ impl Default for SacConfig {
 }
 
 impl SacConfig {
+    /// Checks every setting; errors name the key (`sac.gamma`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("sac.{k}: {why}")));
-        if self.batch_size == 0 || self.buffer_size == 0 {
-            return bad("batch_size", "batch_size and buffer_size must be at least 1");
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return bad("tau", "must be in (0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if self.train_freq == 0 || self.target_update_interval == 0 {
-            return bad("train_freq", "train_freq and target_update_interval must be at least 1");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            return bad("learning_rate", "must be positive");
-        }
-        if self.ent_coef.is_some_and(|a| a.is_nan() || a < 0.0)
-            || self.ent_coef_init.is_nan()
-            || self.ent_coef_init <= 0.0
-        {
-            return bad("ent_coef", "must be non-negative (ent_coef_init positive)");
-        }
-        if self.noise_repeat == 0 {
-            return bad("noise_repeat", "must be at least 1");
-        }
-        if !(1..=2).contains(&self.threads) {
-            return bad("threads", "must be 1 or 2");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
-        }
-        Ok(())
+        let k = Keys("sac");
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.replay(self.buffer_size, self.batch_size)?;
+        k.float("tau", self.tau, UNIT_POSITIVE)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        // A training phase ends at the run's last step, so a huge `train_freq` cannot hang one.
+        k.int("train_freq", self.train_freq, 1..=u64::MAX)?;
+        k.int("gradient_steps", self.gradient_steps as u64, 1..=MAX_PER_UNIT)?;
+        k.int("target_update_interval", self.target_update_interval as u64, 1..=u64::MAX)?;
+        k.opt_float("ent_coef", self.ent_coef, NON_NEGATIVE)?;
+        // Its log is learned: it must be positive.
+        k.float("ent_coef_init", self.ent_coef_init, POSITIVE)?;
+        k.opt_float("target_entropy", self.target_entropy, SIGNED)?;
+        k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)?;
+        k.int("threads", self.threads as u64, 1..=2)?;
+        k.int("noise_repeat", self.noise_repeat, 1..=u64::MAX)
     }
 }
 

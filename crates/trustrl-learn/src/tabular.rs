@@ -5,6 +5,7 @@
 //! still bootstraps, since the state it reached has value.
 
 use crate::checkpoint::Checkpoint;
+use crate::config::{Keys, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::ppo::Schedule;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
@@ -26,17 +27,17 @@ pub enum TdTarget {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TabularConfig {
-    /// Step size α; default 0.5.
+    /// Step size α, in (0, 1]; default 0.5.
     pub alpha: f64,
     /// α schedule; default constant.
     pub alpha_schedule: Schedule,
-    /// Exploration rate ε of the ε-greedy behaviour policy; default 0.1.
+    /// Exploration rate ε of the ε-greedy behaviour policy, in [0, 1]; default 0.1.
     pub epsilon: f64,
     /// ε schedule; default constant.
     pub epsilon_schedule: Schedule,
-    /// Discount factor; default 1 (undiscounted, as in the book's cliff-walking example).
+    /// Discount factor, in [0, 1]; default 1 (undiscounted, as in the book's cliff-walking example).
     pub gamma: f64,
-    /// Initial action values; default 0.
+    /// Initial action values, in [-1e6, 1e6]; default 0.
     pub initial_q: f64,
 }
 
@@ -54,18 +55,13 @@ impl Default for TabularConfig {
 }
 
 impl TabularConfig {
+    /// Checks every setting; errors name the key (`tabular.alpha`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("tabular.{k}: {why}")));
-        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
-            return bad("alpha", "must be in (0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.epsilon) {
-            return bad("epsilon", "must be in [0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        Ok(())
+        let k = Keys("tabular");
+        k.float("alpha", self.alpha, UNIT_POSITIVE)?;
+        k.float("epsilon", self.epsilon, UNIT)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        k.float("initial_q", self.initial_q, SIGNED)
     }
 }
 

@@ -15,6 +15,7 @@
 //! `threads = 2`.
 
 use crate::checkpoint::{load_adam, put_adam, Checkpoint};
+use crate::config::{Keys, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, UNIT, UNIT_POSITIVE};
 use crate::offpolicy::{critic_input, for_each_critic, relu_mlp, Collector, Critic, Noise, NoiseKind};
 use crate::LearnError;
 use rand::SeedableRng;
@@ -25,35 +26,36 @@ use trustrl_nn::{polyak_update, Adam, Mlp, Workspace};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Td3Config {
-    /// Adam learning rate of actor and critics; default 1e-3.
+    /// Adam learning rate of actor and critics, in (0, 1e6]; default 1e-3.
     pub learning_rate: f64,
-    /// Replay capacity; default 1,000,000.
+    /// Replay capacity, in [1, 2^31]; default 1,000,000.
     pub buffer_size: usize,
-    /// Steps of uniformly random actions before learning; default 100.
+    /// Steps of uniformly random actions before learning (any u64); default 100.
     pub learning_starts: u64,
-    /// Minibatch size; default 256.
+    /// Minibatch size, in [1, min(2^20, buffer_size)]; default 256.
     pub batch_size: usize,
-    /// Polyak coefficient of the targets; default 0.005.
+    /// Polyak coefficient of the targets, in (0, 1]; default 0.005.
     pub tau: f64,
-    /// Discount; default 0.99.
+    /// Discount, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// Environment steps between training phases; default 1.
+    /// Environment steps between training phases, at least 1; default 1.
     pub train_freq: u64,
-    /// Gradient steps per training phase; default 1.
+    /// Gradient steps per training phase, in [1, 10,000]; default 1.
     pub gradient_steps: usize,
-    /// Critic steps per actor (and target) step; default 2.
+    /// Critic steps per actor (and target) step, at least 1; default 2.
     pub policy_delay: usize,
-    /// Std of the target policy smoothing noise σ̃; default 0.2.
+    /// Std of the target policy smoothing noise σ̃, in [0, 1e6]; default 0.2.
     pub target_policy_noise: f64,
-    /// Clip c of the smoothing noise; default 0.5.
+    /// Clip c of the smoothing noise, in [0, 1e6]; default 0.5.
     pub target_noise_clip: f64,
-    /// Number of critics (1 = DDPG's single critic); default 2.
+    /// Number of critics (1 = DDPG's single critic), 1 or 2; default 2.
     pub n_critics: usize,
     /// Exploration noise added to the `[-1, 1]` action; default none (SB3's default; the zoo sets it).
     pub noise_type: NoiseKind,
-    /// Its σ; default 0.1.
+    /// Its σ, in [0, 1e6]; default 0.1.
     pub noise_std: f64,
-    /// Hidden widths of actor and critics (ReLU); default [400, 300].
+    /// Hidden widths of actor and critics (ReLU), capped as [`crate::ppo::PpoConfig::hidden`];
+    /// default [400, 300].
     pub hidden: Vec<usize>,
     /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
     pub threads: usize,
@@ -83,33 +85,27 @@ impl Default for Td3Config {
 }
 
 impl Td3Config {
+    /// Checks every setting; errors name the key (`td3.gamma`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |k: &str, why: &str| Err(LearnError::Config(format!("td3.{k}: {why}")));
-        if self.batch_size == 0 || self.buffer_size == 0 {
-            return bad("batch_size", "batch_size and buffer_size must be at least 1");
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return bad("tau", "must be in (0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if self.train_freq == 0 || self.policy_delay == 0 {
-            return bad("train_freq", "train_freq and policy_delay must be at least 1");
-        }
-        if !(1..=2).contains(&self.n_critics) || !(1..=2).contains(&self.threads) {
-            return bad("n_critics", "n_critics and threads must be 1 or 2");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            return bad("learning_rate", "must be positive");
-        }
-        if !(self.noise_std >= 0.0 && self.target_policy_noise >= 0.0 && self.target_noise_clip >= 0.0) {
-            return bad("noise_std", "noise scales must be non-negative");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
-        }
-        Ok(())
+        self.validate_as(Keys("td3"))
+    }
+
+    /// [`Td3Config::validate`] with the keys of `section` (DDPG's settings are TD3's).
+    fn validate_as(&self, k: Keys) -> Result<(), LearnError> {
+        k.float("learning_rate", self.learning_rate, POSITIVE)?;
+        k.replay(self.buffer_size, self.batch_size)?;
+        k.float("tau", self.tau, UNIT_POSITIVE)?;
+        k.float("gamma", self.gamma, UNIT)?;
+        // A training phase ends at the run's last step, so a huge `train_freq` cannot hang one.
+        k.int("train_freq", self.train_freq, 1..=u64::MAX)?;
+        k.int("gradient_steps", self.gradient_steps as u64, 1..=MAX_PER_UNIT)?;
+        k.int("policy_delay", self.policy_delay as u64, 1..=u64::MAX)?;
+        k.float("target_policy_noise", self.target_policy_noise, NON_NEGATIVE)?;
+        k.float("target_noise_clip", self.target_noise_clip, NON_NEGATIVE)?;
+        k.int("n_critics", self.n_critics as u64, 1..=2)?;
+        k.float("noise_std", self.noise_std, NON_NEGATIVE)?;
+        k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)?;
+        k.int("threads", self.threads as u64, 1..=2)
     }
 }
 
@@ -117,27 +113,28 @@ impl Td3Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DdpgConfig {
-    /// Default 1e-3.
+    /// Adam learning rate of actor and critic, in (0, 1e6]; default 1e-3.
     pub learning_rate: f64,
-    /// Default 1,000,000.
+    /// Replay capacity, in [1, 2^31]; default 1,000,000.
     pub buffer_size: usize,
-    /// Default 100.
+    /// Steps of uniformly random actions before learning (any u64); default 100.
     pub learning_starts: u64,
-    /// Default 256.
+    /// Minibatch size, in [1, min(2^20, buffer_size)]; default 256.
     pub batch_size: usize,
-    /// Default 0.005.
+    /// Polyak coefficient of the targets, in (0, 1]; default 0.005.
     pub tau: f64,
-    /// Default 0.99.
+    /// Discount, in [0, 1]; default 0.99.
     pub gamma: f64,
-    /// Default 1.
+    /// Environment steps between training phases, at least 1; default 1.
     pub train_freq: u64,
-    /// Default 1.
+    /// Gradient steps per training phase, in [1, 10,000]; default 1.
     pub gradient_steps: usize,
     /// Exploration noise; default none.
     pub noise_type: NoiseKind,
-    /// Default 0.1.
+    /// Its σ, in [0, 1e6]; default 0.1.
     pub noise_std: f64,
-    /// Default [400, 300].
+    /// Hidden widths of actor and critic (ReLU), capped as [`crate::ppo::PpoConfig::hidden`];
+    /// default [400, 300].
     pub hidden: Vec<usize>,
 }
 
@@ -161,6 +158,12 @@ impl Default for DdpgConfig {
 }
 
 impl DdpgConfig {
+    /// Checks every setting; errors name the key (`ddpg.gamma`).
+    pub fn validate(&self) -> Result<(), LearnError> {
+        // The settings DDPG fixes (one critic, no delay or smoothing) are valid TD3 ones.
+        self.to_td3().validate_as(Keys("ddpg"))
+    }
+
     /// The TD3 configuration that is DDPG.
     pub fn to_td3(&self) -> Td3Config {
         Td3Config {
