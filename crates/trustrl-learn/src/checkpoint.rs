@@ -114,6 +114,16 @@ impl Checkpoint {
         Ok(())
     }
 
+    /// Names of the float arrays holding a NaN or an infinity (a diverged run's weights).
+    pub fn non_finite_arrays(&self) -> Vec<&str> {
+        let finite = |a: &Array| match a {
+            Array::F32(v) => v.iter().all(|x| x.is_finite()),
+            Array::F64(v) => v.iter().all(|x| x.is_finite()),
+            Array::U32(_) | Array::U8(_) => true,
+        };
+        self.arrays.iter().filter(|(_, a)| !finite(a)).map(|(n, _)| n.as_str()).collect()
+    }
+
     /// A copy without the JSON section `name` (to compare checkpoints apart from, say, wall-clock).
     pub fn without(&self, name: &str) -> Checkpoint {
         let mut c = self.clone();
