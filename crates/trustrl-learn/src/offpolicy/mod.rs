@@ -138,7 +138,7 @@ impl Collector {
         let stepper = Stepper::new(env, 1, seed)?;
         let d = stepper.obs_dim();
         Ok(Collector {
-            buf: ReplayBuffer::new(buffer_size.min(total_timesteps as usize), d, scale.dim()),
+            buf: ReplayBuffer::new(buffer_size.min(total_timesteps as usize), d, scale.dim())?,
             env_action: vec![0.0; scale.dim()],
             scale,
             obs: stepper.obs().to_vec(),

@@ -320,7 +320,8 @@ pub fn run(
     progress: impl FnMut(&Progress),
 ) -> Result<Outcome, LearnError> {
     cfg.validate()?;
-    let env = EnvMaker::new(cfg.env.clone(), opts.registry.clone())?;
+    let env =
+        EnvMaker::new(cfg.env.clone(), opts.registry.clone()).map_err(|e| LearnError::Config(format!("env: {e}")))?;
     let mut learner = algos::build(cfg, &env)?;
     drive(cfg, &env, out, opts, learner.as_mut(), progress)
 }
