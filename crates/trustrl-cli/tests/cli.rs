@@ -376,3 +376,118 @@ fn eval_and_export_refuse_a_malformed_policy_with_exit_2() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `metrics.csv` without its last column (the wall-clock rate), and `evaluations.csv`, of a run.
+fn logs(dir: &std::path::Path) -> (Vec<String>, String) {
+    let m = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let m = m.lines().map(|l| l.rsplit_once(',').map_or(l, |x| x.0).to_string()).collect();
+    (m, std::fs::read_to_string(dir.join("evaluations.csv")).unwrap())
+}
+
+#[test]
+fn a_run_killed_at_random_moments_resumes_to_the_same_policy_and_clean_logs() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/ppo-cartpole.toml");
+    let (whole, killed) = (dir.join("whole"), dir.join("killed"));
+    let set = [
+        "--set",
+        "total_timesteps=40960",
+        "--set",
+        "checkpoint_freq=2048",
+        "--set",
+        "eval_freq=8192",
+        "--set",
+        "eval_episodes=2",
+    ];
+    let train = |out: &PathBuf| {
+        let mut args = vec!["train", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend(set);
+        args.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let t0 = std::time::Instant::now();
+    let o = trustrl(&train(&whole).iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let full = t0.elapsed();
+    // Kill moments drawn over the whole run (from before the first checkpoint to the export),
+    // from a seed printed on failure.
+    let seed = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos() as u64;
+    let mut x = seed | 1;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x % 1000) as f64 / 1000.0
+    };
+    let mut args = train(&killed);
+    let mut kills = Vec::new();
+    for k in 0..3 {
+        // A resumed run has less left to do: kill it sooner.
+        let delay = full.mul_f64(0.02 + if k == 0 { 0.93 } else { 0.5 } * next());
+        let mut child = Command::new(env!("CARGO_BIN_EXE_trustrl"))
+            .args(&args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(delay);
+        let _ = child.kill(); // SIGKILL
+        let status = child.wait().unwrap();
+        let checkpointed = killed.join("checkpoint.safetensors").exists();
+        kills.push(format!("{delay:?} ({status}, checkpoint: {checkpointed})"));
+        // The folder exists once the run has started; continue it from then on.
+        if killed.join("config.toml").exists() {
+            args = vec!["train".into(), "--resume".into(), killed.to_str().unwrap().into()];
+        } else {
+            let _ = std::fs::remove_dir_all(&killed);
+        }
+    }
+    eprintln!("uninterrupted run {full:?}; killed after {kills:?}");
+    let o = trustrl(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.code, 0, "seed {seed}, kills {kills:?}: {}", o.stderr);
+    let policy = |d: &PathBuf| std::fs::read(d.join("policy.safetensors")).unwrap();
+    assert!(policy(&whole) == policy(&killed), "seed {seed}, kills {kills:?}: the policies differ");
+    assert_eq!(logs(&whole), logs(&killed), "seed {seed}, kills {kills:?}: the logs differ");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn train_refuses_a_used_run_folder_and_force_replaces_it() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-refuse-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/ppo-cartpole.toml");
+    let args = ["train", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--set", "total_timesteps=512"];
+    assert_eq!(trustrl(&args).code, 0);
+    let before = std::fs::read(dir.join("metrics.csv")).unwrap();
+    let o = trustrl(&args);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(o.stderr.contains("--resume") && o.stderr.contains("--force"), "{}", o.stderr);
+    assert_eq!(o.stderr.trim().lines().count(), 1, "{}", o.stderr);
+    assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), before, "not a byte changed");
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    let o = trustrl(&forced);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_diverging_run_stops_with_exit_1_naming_the_quantity() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-diverge-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/ppo-cartpole.toml");
+    let o = trustrl(&[
+        "train",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "ppo.learning_rate=1e30",
+        "--set",
+        "total_timesteps=2048",
+    ]);
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    assert!(o.stderr.contains("diverged") && o.stderr.contains("not finite at step"), "{}", o.stderr);
+    assert!(!dir.join("policy.safetensors").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -362,8 +362,12 @@ mod tests {
         assert!(e.to_string().contains("ppo.gamma"), "{e}");
         let e = TrainConfig::from_toml(&format!("{BASE}[ppo]\nn_steps = \"many\"\n"), &[]).unwrap_err();
         assert!(e.to_string().contains("n_steps"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("CartPole-v1", "CartPole-v7"), &[]).unwrap_err();
-        assert!(e.to_string().contains("CartPole-v7"), "{e}");
+        // The environment is checked against the registry the run is given, before the folder is touched.
+        let cfg = TrainConfig::from_toml(&BASE.replace("CartPole-v1", "CartPole-v7"), &[]).unwrap();
+        let out = std::env::temp_dir().join(format!("trustrl-no-such-env-{}", std::process::id()));
+        let e = crate::runner::run(&cfg, &out, &Default::default(), |_| {}).unwrap_err();
+        assert!(e.to_string().contains("env:") && e.to_string().contains("CartPole-v7"), "{e}");
+        assert!(!out.exists());
     }
 
     #[test]

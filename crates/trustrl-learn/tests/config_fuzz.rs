@@ -7,9 +7,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
-use trustrl_learn::checkpoint::Checkpoint;
 use trustrl_learn::config::TrainConfig;
-use trustrl_learn::run::{run, Outcome, RunOptions};
+use trustrl_learn::runner::checkpoint::Checkpoint;
+use trustrl_learn::runner::{run, Outcome, RunOptions};
 
 const CONFIGS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
 /// A case still running after this long is a hang.

@@ -4,7 +4,7 @@
 //! keep out of it. A broken cost critic, cost GAE, multiplier or penalty would not.
 
 use trustrl_learn::config::TrainConfig;
-use trustrl_learn::run::Summary;
+use trustrl_learn::runner::Summary;
 
 const PPO: &str = "env = \"SafeCartPole-v0\"\nalgo = \"ppo\"\ntotal_timesteps = 100_000\neval_freq = 0\n\
                    eval_episodes = 5\n[ppo]\nn_envs = 4\nn_steps = 256\nbatch_size = 256\nlearning_rate = 1e-3\n\
@@ -15,7 +15,7 @@ fn train(text: &str, algo: &str, overrides: &[&str]) -> Summary {
     o.push(format!("algo=\"{algo}\""));
     let cfg = TrainConfig::from_toml(text, &o).unwrap();
     let dir = std::env::temp_dir().join(format!("trustrl-constrained-{algo}-{}", std::process::id()));
-    let s = trustrl_learn::run::train(&cfg, &dir, |_| {}).unwrap();
+    let s = trustrl_learn::runner::train(&cfg, &dir, |_| {}).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     s
 }

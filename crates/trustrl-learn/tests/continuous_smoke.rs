@@ -9,7 +9,7 @@ fn train(config: &str, overrides: &[&str]) -> f64 {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let cfg = TrainConfig::from_toml(&text, &overrides).unwrap();
     let dir = std::env::temp_dir().join(format!("trustrl-smoke-{config}-{}", std::process::id()));
-    let s = trustrl_learn::run::train(&cfg, &dir, |_| {}).unwrap();
+    let s = trustrl_learn::runner::train(&cfg, &dir, |_| {}).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     s.eval_mean_return
 }

@@ -16,7 +16,7 @@ fn dqn_learns_cartpole_beyond_chance() {
             format!("seed={seed}"),
         ];
         let cfg = TrainConfig::from_toml(&text, &overrides).unwrap();
-        let s = trustrl_learn::run::train(&cfg, &dir.join(seed.to_string()), |_| {}).unwrap();
+        let s = trustrl_learn::runner::train(&cfg, &dir.join(seed.to_string()), |_| {}).unwrap();
         total += s.eval_mean_return;
     }
     // Random actions score about 22 and a constant action about 9; a broken DQN stays there.

@@ -2,9 +2,9 @@
 //! the uninterrupted run with the same seed ends, for every algorithm.
 
 use std::path::{Path, PathBuf};
-use trustrl_learn::checkpoint::Checkpoint;
 use trustrl_learn::config::TrainConfig;
-use trustrl_learn::run::{run, Outcome, RunOptions};
+use trustrl_learn::runner::checkpoint::Checkpoint;
+use trustrl_learn::runner::{run, Outcome, RunOptions};
 
 fn dir(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("trustrl-resume-{name}-{}", std::process::id()))
@@ -115,7 +115,7 @@ fn reinforce_resumes_bitwise() {
 #[test]
 fn sarsa_resumes_bitwise() {
     let toml = format!("env = \"CliffWalking-v1\"\nalgo = \"sarsa\"\ntotal_timesteps = 6000\n{EVERY}");
-    check_resume_is_bitwise("sarsa", &toml, 2500, false);
+    check_resume_is_bitwise("sarsa", &toml, 2500, true);
 }
 
 #[test]

@@ -6,8 +6,8 @@ use trustrl_learn::tabular::{train, TabularConfig, TdTarget};
 
 fn online_return(target: TdTarget, seed: u64) -> (f64, f64) {
     let mut rets = Vec::new();
-    let table =
-        train(target, &TabularConfig::default(), "CliffWalking-v1", 20_000, seed, |e| rets.push(e.ret)).unwrap();
+    let env = trustrl_env::EnvMaker::builtin("CliffWalking-v1".into()).unwrap();
+    let table = train(target, &TabularConfig::default(), &env, 20_000, seed, |e| rets.push(e.ret)).unwrap();
     let tail = &rets[rets.len() - 100..];
     // Greedy path length from the start state (36): its return.
     let (mut s, mut greedy_ret) = (36usize, 0.0);

@@ -1102,32 +1102,33 @@ mod tests {
 
     fn constrained(cfg: PpoConfig, obs_dim: usize, act_dim: usize) -> Ppo {
         let lagrange = Multiplier::Lagrange(Lagrange::new(LagrangeConfig::omnisafe()).unwrap());
-        Ppo::new_continuous(cfg, obs_dim, vec![-1.0; act_dim], vec![1.0; act_dim], 0).unwrap().with_cost(
-            lagrange,
-            Penalty::Advantage,
-            0,
-        )
+        let ppo = Ppo::new_continuous(cfg, obs_dim, vec![-1.0; act_dim], vec![1.0; act_dim], 0).unwrap();
+        ppo.with_cost(lagrange, Penalty::Advantage, 0).unwrap()
+    }
+
+    fn env(id: &str) -> EnvMaker {
+        EnvMaker::builtin(id.into()).unwrap()
     }
 
     #[test]
     fn a_truncated_step_bootstraps_its_cost_with_the_cost_value_a_terminated_one_does_not() {
         // SafetyPointGoal1 never terminates: the rollout's last step is its 1000-step truncation.
         let cfg = PpoConfig { n_envs: 1, n_steps: 1000, batch_size: 250, n_epochs: 1, ..PpoConfig::default() };
-        let mut agent = constrained(cfg, 35, 2);
+        let agent = constrained(cfg, 35, 2);
         let critic = agent.cost.as_ref().unwrap().critic.clone();
-        let mut run = PpoRun::new(&mut agent, "SafetyPointGoal1-v0", 1000, 0).unwrap();
+        let mut run = PpoRun::new(agent, &env("SafetyPointGoal1-v0"), 1000, 0).unwrap();
         run.iterate().unwrap();
-        assert!(run.venv.truncated()[0] && !run.venv.terminated()[0]);
-        let final_obs = run.venv.final_obs(0).unwrap().to_vec();
+        assert!(run.stepper.truncated()[0] && !run.stepper.terminated()[0]);
+        let final_obs = run.stepper.final_obs(0).unwrap().to_vec();
         let v_final = critic.forward(&mut critic.workspace(1), &final_obs).unwrap()[0];
         assert!(v_final.abs() > 1e-4, "an untrained cost critic still predicts something");
-        assert_eq!(run.buf.costs[999], run.venv.costs()[0] as f32 + 0.99 * v_final);
+        assert_eq!(run.buf.costs[999], run.stepper.costs()[0] as f32 + 0.99 * v_final);
         assert!(run.buf.costs[..999].iter().all(|&c| c == 0.0 || c == 1.0), "other steps carry their raw cost");
 
         // SafeCartPole under an untrained policy ends by termination only: no cost is bootstrapped.
         let cfg = PpoConfig { n_envs: 2, n_steps: 512, batch_size: 256, n_epochs: 1, ..PpoConfig::default() };
-        let mut agent = constrained(cfg, 4, 1);
-        let mut run = PpoRun::new(&mut agent, "SafeCartPole-v0", 1024, 0).unwrap();
+        let agent = constrained(cfg, 4, 1);
+        let mut run = PpoRun::new(agent, &env("SafeCartPole-v0"), 1024, 0).unwrap();
         run.iterate().unwrap();
         assert!(run.buf.dones.iter().filter(|&&d| d).count() > 5, "episodes ended within the rollout");
         assert!(run.buf.costs.iter().all(|&c| c == 0.0 || c == 1.0));

@@ -1,0 +1,235 @@
+//! The seams: a wrapper kind registered by code outside the crates and declared in a config's
+//! `[env]` table is stepped by every algorithm and by evaluation; a run folder is never overwritten
+//! silently; divergence stops a run with its last good checkpoint.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use trustrl_env::wrappers::Wrapper;
+use trustrl_env::{
+    boxed, DynEnv, Env, EnvMaker, EnvSpec, FlatAction, FlatEnv, Registry, Step, WrapperConfig, WrapperKind,
+};
+use trustrl_learn::config::TrainConfig;
+use trustrl_learn::runner::checkpoint::Checkpoint;
+use trustrl_learn::runner::{run, Outcome, RunOptions};
+use trustrl_learn::LearnError;
+
+/// Steps taken through every `count_steps` wrapper in this process.
+static STEPS: AtomicU64 = AtomicU64::new(0);
+
+#[derive(Clone)]
+struct CountSteps(FlatEnv);
+
+impl Wrapper for CountSteps {
+    type Inner = FlatEnv;
+    fn inner(&self) -> &FlatEnv {
+        &self.0
+    }
+    fn inner_mut(&mut self) -> &mut FlatEnv {
+        &mut self.0
+    }
+    fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
+        STEPS.fetch_add(1, Ordering::Relaxed);
+        self.0.step(action)
+    }
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoOptions {}
+
+fn count_steps(w: &WrapperConfig, env: Box<dyn DynEnv>) -> trustrl_env::Result<Box<dyn DynEnv>> {
+    let NoOptions {} = w.parse()?;
+    Ok(boxed(CountSteps(FlatEnv::new(env))))
+}
+
+fn registry() -> Arc<Registry> {
+    let mut r = Registry::builtin();
+    r.register_wrapper(WrapperKind { name: "count_steps", description: "counts steps", apply: count_steps });
+    // An environment of our own too: CartPole with a 50-step limit under another name.
+    r.register_env(EnvSpec::new("ShortCartPole-v0", Some(50), "CartPole cut at 50 steps", &[], |_, limit| {
+        Ok(EnvSpec::limited(trustrl_env::classic::CartPole::new(), limit))
+    }));
+    Arc::new(r)
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("trustrl-seams-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// `algo` on `env` with the counting wrapper, small sections so that every run is short.
+fn config(algo: &str, env: &str, total: u64) -> String {
+    format!(
+        "algo = \"{algo}\"\ntotal_timesteps = {total}\neval_freq = 0\neval_episodes = 1\n\
+         [env]\nid = \"{env}\"\n[[env.wrappers]]\nkind = \"count_steps\"\n\
+         [ppo]\nn_envs = 2\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n\
+         [a2c]\nn_envs = 2\n[dqn]\nlearning_starts = 100\nbatch_size = 32\n\
+         [sac]\nlearning_starts = 100\nbatch_size = 32\nhidden = [16, 16]\n\
+         [td3]\nlearning_starts = 100\nbatch_size = 32\nhidden = [16, 16]\n\
+         [ddpg]\nlearning_starts = 100\nbatch_size = 32\nhidden = [16, 16]\n"
+    )
+}
+
+#[test]
+fn a_wrapper_declared_in_toml_is_stepped_by_every_algorithm_and_by_evaluation() {
+    let reg = registry();
+    let opts = RunOptions { registry: reg.clone(), ..Default::default() };
+    let cases = [
+        ("ppo", "ShortCartPole-v0"),
+        ("a2c", "CartPole-v1"),
+        ("reinforce", "CartPole-v1"),
+        ("dqn", "CartPole-v1"),
+        ("q_learning", "FrozenLake-v1"),
+        ("sarsa", "CliffWalking-v1"),
+        ("expected_sarsa", "Taxi-v4"),
+        ("sac", "Pendulum-v1"),
+        ("td3", "Pendulum-v1"),
+        ("ddpg", "Pendulum-v1"),
+        ("ppo_lag", "SafeCartPole-v0"),
+        ("ppo_pid_lag", "SafeCartPole-v0"),
+        ("rcpo", "SafeCartPole-v0"),
+        ("sac_lag", "SafeCartPole-v0"),
+    ];
+    for (algo, env) in cases {
+        let cfg = TrainConfig::from_toml(&config(algo, env, 300), &[]).unwrap_or_else(|e| panic!("{algo}: {e}"));
+        let out = dir(algo);
+        let before = STEPS.load(Ordering::Relaxed);
+        let Outcome::Finished(s) = run(&cfg, &out, &opts, |_| {}).unwrap_or_else(|e| panic!("{algo}: {e}")) else {
+            panic!("{algo}: stopped")
+        };
+        let counted = STEPS.load(Ordering::Relaxed) - before;
+        // Every training step, then the one evaluation episode (at most the environment's limit).
+        let limit = EnvMaker::new(cfg.env.clone(), reg.clone()).unwrap().make().unwrap().max_episode_steps();
+        let eval_steps = counted.checked_sub(s.env_steps).unwrap_or_else(|| panic!("{algo}: {counted} counted"));
+        assert!(
+            eval_steps >= 1 && eval_steps <= limit.unwrap_or(10_000) as u64,
+            "{algo} on {env}: {counted} steps counted for {} training steps",
+            s.env_steps
+        );
+        let resolved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        assert!(resolved.contains("count_steps"), "{algo}: the resolved config keeps the spec:\n{resolved}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    // Evaluation alone goes through the spec's layers too.
+    let maker = EnvMaker::new(TrainConfig::from_toml(&config("ppo", "CartPole-v1", 1), &[]).unwrap().env, reg).unwrap();
+    let before = STEPS.load(Ordering::Relaxed);
+    let mut actor = trustrl_learn::policy::FnActor(|_: &[f32]| 0usize);
+    trustrl_learn::policy::evaluate(&mut actor, &maker, 3, 0).unwrap();
+    assert!(STEPS.load(Ordering::Relaxed) - before >= 3 * 8, "three episodes of CartPole pushed left");
+}
+
+/// Every file of a folder, by name, with its bytes.
+fn contents(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_run_folder_is_never_overwritten_silently() {
+    let cfg = TrainConfig::from_toml(
+        "env = \"CartPole-v1\"\nalgo = \"ppo\"\ntotal_timesteps = 256\neval_episodes = 1\n\
+         [ppo]\nn_envs = 2\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n",
+        &[],
+    )
+    .unwrap();
+    let out = dir("refuse");
+    run(&cfg, &out, &RunOptions::default(), |_| {}).unwrap();
+    let before = contents(&out);
+    let e = run(&cfg, &out, &RunOptions::default(), |_| {}).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, LearnError::RunFolder(_)), "{e:?}");
+    assert!(msg.contains(&out.display().to_string()) && msg.contains("--resume") && msg.contains("--force"), "{msg}");
+    assert_eq!(contents(&out), before, "a refused run changes no byte");
+    // --force replaces the earlier run's files, and only those.
+    let force = RunOptions { force: true, ..Default::default() };
+    run(&cfg, &out, &force, |_| {}).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let before = contents(&out);
+    let msg = run(&cfg, &out, &force, |_| {}).unwrap_err().to_string();
+    assert!(msg.contains("notes.txt"), "{msg}");
+    assert_eq!(contents(&out), before);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn divergence_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    // Checkpoints every 100 steps while DQN only collects; its first gradient steps at a learning
+    // rate of 1e30 blow the network up.
+    let cfg = TrainConfig::from_toml(
+        "env = \"CartPole-v1\"\nalgo = \"dqn\"\ntotal_timesteps = 3000\ncheckpoint_freq = 100\neval_freq = 0\n\
+         [dqn]\nlearning_rate = 1e30\nlearning_starts = 1000\ntrain_freq = 4\nbatch_size = 32\n",
+        &[],
+    )
+    .unwrap();
+    let out = dir("diverge");
+    let e = run(&cfg, &out, &RunOptions::default(), |_| {}).unwrap_err();
+    let LearnError::Diverged { quantity, step } = &e else { panic!("{e:?}") };
+    assert!(quantity.contains("loss") || quantity.contains("q_mean"), "{e}");
+    assert!(*step > 1000 && *step < 3000, "{e}");
+    assert!(e.to_string().contains("not finite") && e.to_string().contains(&step.to_string()), "{e}");
+    let ck = Checkpoint::read(&out).unwrap();
+    assert!(ck.non_finite_arrays().is_empty(), "the kept checkpoint is finite: {:?}", ck.non_finite_arrays());
+    for f in ["policy.json", "policy.safetensors", "summary.json"] {
+        assert!(!out.join(f).exists(), "{f}: nothing is exported from a diverged run");
+    }
+    // PPO diverges inside its first update: stopped before any checkpoint or export.
+    let cfg = TrainConfig::from_toml(
+        "env = \"CartPole-v1\"\nalgo = \"ppo\"\ntotal_timesteps = 1024\n\
+         [ppo]\nlearning_rate = 1e30\nn_envs = 2\nn_steps = 128\nbatch_size = 64\n",
+        &[],
+    )
+    .unwrap();
+    let out2 = dir("diverge-ppo");
+    let e = run(&cfg, &out2, &RunOptions::default(), |_| {}).unwrap_err();
+    assert!(matches!(e, LearnError::Diverged { .. }), "{e}");
+    assert!(!out2.join("policy.safetensors").exists());
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&out2);
+}
+
+#[test]
+fn a_non_finite_observation_stops_the_run() {
+    // A pendulum whose observation becomes NaN once its torque limit is set to NaN is not possible
+    // (parameters are range-checked), so an environment of our own produces one.
+    #[derive(Clone)]
+    struct NanAfter(FlatEnv, u32);
+    impl Wrapper for NanAfter {
+        type Inner = FlatEnv;
+        fn inner(&self) -> &FlatEnv {
+            &self.0
+        }
+        fn inner_mut(&mut self) -> &mut FlatEnv {
+            &mut self.0
+        }
+        fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
+            let mut s = self.0.step(action)?;
+            self.1 += 1;
+            if self.1 == 150 {
+                s.obs[1] = f32::NAN;
+            }
+            Ok(s)
+        }
+    }
+    fn nan_after(_: &WrapperConfig, env: Box<dyn DynEnv>) -> trustrl_env::Result<Box<dyn DynEnv>> {
+        Ok(boxed(NanAfter(FlatEnv::new(env), 0)))
+    }
+    let mut r = Registry::builtin();
+    r.register_wrapper(WrapperKind { name: "nan_after", description: "", apply: nan_after });
+    let cfg = TrainConfig::from_toml(
+        "algo = \"dqn\"\ntotal_timesteps = 1000\n[env]\nid = \"CartPole-v1\"\n[[env.wrappers]]\nkind = \"nan_after\"\n",
+        &[],
+    )
+    .unwrap();
+    let out = dir("nan-obs");
+    let e = run(&cfg, &out, &RunOptions { registry: Arc::new(r), ..Default::default() }, |_| {}).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("observation component 1") && msg.contains("149"), "{msg}");
+    let _ = std::fs::remove_dir_all(&out);
+}
