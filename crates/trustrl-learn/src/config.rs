@@ -254,6 +254,11 @@ pub struct TrainConfig {
     /// default 50,000.
     #[serde(default = "default_checkpoint_freq")]
     pub checkpoint_freq: u64,
+    /// Which action learners learn from on a step whose proposal a safety layer replaced:
+    /// `"executed"` (default) or `"proposed"` (charged the layer's penalty); see
+    /// [`crate::collect::LearnFrom`].
+    #[serde(default)]
+    pub learn_from: crate::collect::LearnFrom,
     /// PPO hyperparameters (when `algo = "ppo"`).
     #[serde(default)]
     pub ppo: PpoConfig,

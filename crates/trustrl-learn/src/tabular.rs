@@ -4,7 +4,7 @@
 //! Targets bootstrap from the next state unless the step terminated; a truncated step (time limit)
 //! still bootstraps, since the state it reached has value.
 
-use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::runner::checkpoint::Checkpoint;
 use crate::runner::{free, Column, Greedy, Learner, Report};
@@ -239,6 +239,8 @@ impl TabularRun {
             let envs = &mut self.stepper;
             envs.step(VecActions::Discrete(&[a]))?;
             let (reward, terminated, done) = (envs.rewards()[0], envs.terminated()[0], envs.done(0));
+            // What the table learns from, where a safety layer replaced the action.
+            let (learned_a, learned_r) = (envs.learned_discrete(0, a), envs.learned_reward(0));
             self.t += 1;
             len += 1;
             ret += reward;
@@ -255,8 +257,8 @@ impl TabularRun {
                     TdTarget::ExpectedSarsa => table.expected(s2, eps),
                 }
             };
-            let q = &mut table.q[s * n_actions + a];
-            *q += alpha * (reward + cfg.gamma * next - *q);
+            let q = &mut table.q[s * n_actions + learned_a];
+            *q += alpha * (learned_r + cfg.gamma * next - *q);
             if done {
                 break; // the stepper has reset the environment
             }
@@ -298,8 +300,11 @@ impl Learner for TabularRun {
     fn planned_timesteps(&self) -> u64 {
         self.total_timesteps
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         TabularRun::save(self, ck)

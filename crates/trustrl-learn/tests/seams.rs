@@ -233,3 +233,89 @@ fn a_non_finite_observation_stops_the_run() {
     assert!(msg.contains("observation component 1") && msg.contains("149"), "{msg}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A toy post-posed shield on CartPole: every action becomes "push left", recorded as an
+/// intervention (with a penalty of 0.5) where the policy proposed otherwise.
+#[derive(Clone)]
+struct PushLeft(FlatEnv);
+
+impl Wrapper for PushLeft {
+    type Inner = FlatEnv;
+    fn inner(&self) -> &FlatEnv {
+        &self.0
+    }
+    fn inner_mut(&mut self) -> &mut FlatEnv {
+        &mut self.0
+    }
+    fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
+        let mut s = self.0.step(&FlatAction::Discrete(0))?;
+        s.info.intervention = Some(trustrl_env::Intervention {
+            proposed: trustrl_env::RecordedAction::of(action.as_action_ref()).unwrap(),
+            executed: trustrl_env::RecordedAction::Discrete(0),
+            replaced: *action != FlatAction::Discrete(0),
+            penalty: 0.5,
+        });
+        Ok(s)
+    }
+}
+
+fn push_left(_: &WrapperConfig, env: Box<dyn DynEnv>) -> trustrl_env::Result<Box<dyn DynEnv>> {
+    Ok(boxed(PushLeft(FlatEnv::new(env))))
+}
+
+#[test]
+fn interventions_reach_the_replay_buffer_as_the_learner_chooses() {
+    use trustrl_learn::collect::LearnFrom;
+    use trustrl_learn::offpolicy::dqn::{Dqn, DqnConfig, DqnRun};
+    use trustrl_learn::runner::Learner;
+    let mut r = Registry::builtin();
+    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left });
+    let mut spec = trustrl_env::EnvConfig::new("CartPole-v1");
+    spec.wrappers.push(WrapperConfig { kind: "push_left".into(), options: Default::default() });
+    let env = EnvMaker::new(spec, Arc::new(r)).unwrap();
+    let buffer = |learn_from: LearnFrom| {
+        let cfg = DqnConfig { learning_starts: 10_000, ..DqnConfig::default() };
+        let mut run = DqnRun::new(Dqn::new(cfg, 4, 2, 0).unwrap(), &env, 400, 0).unwrap();
+        run.stepper_mut().learn_from = learn_from;
+        while !run.finished() {
+            run.advance().unwrap();
+        }
+        let buf = run.replay();
+        let idx: Vec<usize> = (0..buf.len()).collect();
+        let (mut o, mut a, mut n) = (vec![0.0; 4 * idx.len()], vec![0.0; idx.len()], vec![0.0; 4 * idx.len()]);
+        buf.gather(&idx, &mut o, &mut a, &mut n);
+        let rewards: Vec<f32> = idx.iter().map(|&k| buf.reward_terminated(k).0).collect();
+        let flags: Vec<bool> = idx.iter().map(|&k| buf.flags(k).intervened).collect();
+        (a, rewards, flags, run.stepper().book.interventions)
+    };
+    let (a, r, f, n) = buffer(LearnFrom::Executed);
+    assert!(a.iter().all(|&x| x == 0.0), "the executed action is stored");
+    assert!(r.iter().all(|&x| x == 1.0), "with the environment's reward");
+    assert!(n > 50 && f.iter().filter(|&&x| x).count() as u64 == n, "every replaced step is flagged");
+    let (a, r, f, _) = buffer(LearnFrom::Proposed);
+    assert!(a.contains(&1.0), "the policy's proposals are stored");
+    for k in 0..a.len() {
+        assert_eq!(f[k], a[k] == 1.0, "replaced exactly where the proposal was not push-left");
+        assert_eq!(r[k], if f[k] { 0.5 } else { 1.0 }, "a replaced proposal is charged the penalty");
+    }
+    // Through a whole run, for PPO learning from its proposals: counted in the summary and the log.
+    let mut r = Registry::builtin();
+    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left });
+    let cfg = TrainConfig::from_toml(
+        "algo = \"ppo\"\ntotal_timesteps = 256\neval_episodes = 1\nlearn_from = \"proposed\"\n\
+         [env]\nid = \"CartPole-v1\"\n[[env.wrappers]]\nkind = \"push_left\"\n\
+         [ppo]\nn_envs = 2\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n",
+        &[],
+    )
+    .unwrap();
+    let out = dir("interventions");
+    let Outcome::Finished(s) =
+        run(&cfg, &out, &RunOptions { registry: Arc::new(r), ..Default::default() }, |_| {}).unwrap()
+    else {
+        panic!()
+    };
+    assert!(s.interventions > 50 && s.interventions < 256, "{}", s.interventions);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(metrics.lines().next().unwrap().contains(",interventions,"), "{metrics}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -15,7 +15,39 @@ pub mod replay;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv, VecSnapshot};
-use trustrl_env::{EnvMaker, Info, Space};
+use trustrl_env::{ActionRef, EnvMaker, Info, Intervention, Space};
+
+/// Which action a learner learns from when a safety layer (shield, overseer) replaced its
+/// proposal: the `executed` one (with the environment's reward), or its own `proposed` one, charged
+/// the layer's penalty `r*` (Alshiekh et al. 2018). Steps without an intervention are the same
+/// either way. Default `executed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearnFrom {
+    #[default]
+    Executed,
+    Proposed,
+}
+
+/// What a stored transition records beside reward and cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Flags {
+    /// A terminal state: do not bootstrap.
+    pub terminated: bool,
+    /// A safety layer replaced the proposed action.
+    pub intervened: bool,
+    /// The step was a catastrophe ([`Info::catastrophe`]).
+    pub catastrophe: bool,
+}
+
+impl Flags {
+    pub fn bits(self) -> u8 {
+        self.terminated as u8 | (self.intervened as u8) << 1 | (self.catastrophe as u8) << 2
+    }
+    pub fn from_bits(b: u8) -> Self {
+        Flags { terminated: b & 1 != 0, intervened: b & 2 != 0, catastrophe: b & 4 != 0 }
+    }
+}
 
 /// Means over the episodes that ended since the last [`EpisodeBook::take_finished`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +123,8 @@ impl EpisodeBook {
 pub struct Stepper {
     venv: VecEnv,
     pub book: EpisodeBook,
+    /// Which action the learner records for a step whose proposal a safety layer replaced.
+    pub learn_from: LearnFrom,
 }
 
 /// A [`Stepper`]'s checkpoint.
@@ -105,7 +139,7 @@ impl Stepper {
     pub fn new(maker: &EnvMaker, n: usize, seed: u64) -> Result<Self, LearnError> {
         let mut venv = maker.make_vec(n, VecConfig { autoreset: Autoreset::SameStep, threads: 1 })?;
         venv.reset(Some(seed))?;
-        let s = Stepper { venv, book: EpisodeBook::new(n) };
+        let s = Stepper { venv, book: EpisodeBook::new(n), learn_from: LearnFrom::default() };
         s.check_obs(s.venv.obs())?;
         Ok(s)
     }
@@ -185,6 +219,43 @@ impl Stepper {
     }
     pub fn take_finished(&mut self) -> Finished {
         self.book.take_finished()
+    }
+    /// The intervention that replaced copy `i`'s proposal on the last step, if one did.
+    pub fn replaced(&self, i: usize) -> Option<&Intervention> {
+        self.venv.infos()[i].intervention.as_ref().filter(|iv| iv.replaced)
+    }
+    /// The records of copy `i`'s last step, for the buffers.
+    pub fn flags(&self, i: usize) -> Flags {
+        let info = &self.venv.infos()[i];
+        Flags {
+            terminated: self.venv.terminated()[i],
+            intervened: self.replaced(i).is_some(),
+            catastrophe: info.catastrophe,
+        }
+    }
+    /// The executed action to learn from instead of the proposal, where [`Stepper::learn_from`]
+    /// asks for it and a layer replaced the proposal.
+    pub fn executed(&self, i: usize) -> Option<ActionRef<'_>> {
+        match self.learn_from {
+            LearnFrom::Executed => self.replaced(i).and_then(|iv| iv.executed.as_ref()),
+            LearnFrom::Proposed => None,
+        }
+    }
+    /// The discrete action to learn from for copy `i`'s last step, whose proposal was `proposed`.
+    pub fn learned_discrete(&self, i: usize, proposed: usize) -> usize {
+        match self.executed(i) {
+            Some(ActionRef::Discrete(a)) => a,
+            _ => proposed,
+        }
+    }
+    /// The reward to learn from for copy `i`'s last step: the environment's, less the layer's
+    /// penalty where the learner learns from a proposal that was replaced.
+    pub fn learned_reward(&self, i: usize) -> f64 {
+        let r = self.venv.rewards()[i];
+        match (self.learn_from, self.replaced(i)) {
+            (LearnFrom::Proposed, Some(iv)) => r - iv.penalty,
+            _ => r,
+        }
     }
     pub fn save(&self) -> Result<StepperState, LearnError> {
         Ok(StepperState { venv: self.venv.snapshot()?, book: self.book.clone() })

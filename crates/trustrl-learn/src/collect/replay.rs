@@ -1,8 +1,10 @@
 //! The replay buffer every off-policy learner shares (DQN, DDPG, TD3, SAC): a ring of fixed capacity,
 //! allocated once, sampled uniformly with replacement. Only termination is stored as "done":
-//! truncated transitions keep bootstrapping from their next observation.
+//! truncated transitions keep bootstrapping from their next observation. Each transition also keeps
+//! the records safety layers add ([`Flags`]: intervened, catastrophe).
 
 use crate::alloc::{checked_len, try_vec};
+use crate::collect::Flags;
 use crate::runner::checkpoint::{Array, Checkpoint};
 use crate::LearnError;
 use rand::Rng;
@@ -21,7 +23,8 @@ pub struct ReplayBuffer {
     actions: Vec<f32>,
     rewards: Vec<f32>,
     costs: Vec<f32>,
-    terminated: Vec<bool>,
+    /// [`Flags`] as bits.
+    flags: Vec<u8>,
 }
 
 impl ReplayBuffer {
@@ -42,7 +45,7 @@ impl ReplayBuffer {
             actions: floats(act_dim, "actions")?,
             rewards: floats(1, "rewards")?,
             costs: floats(1, "costs")?,
-            terminated: try_vec(capacity, false, &what("flags"))?,
+            flags: try_vec(capacity, 0, &what("flags"))?,
         })
     }
     pub fn len(&self) -> usize {
@@ -55,14 +58,14 @@ impl ReplayBuffer {
         self.capacity
     }
     /// Stores a transition, overwriting the oldest when full.
-    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, cost: f32, next_obs: &[f32], terminated: bool) {
+    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, cost: f32, next_obs: &[f32], flags: Flags) {
         let (i, d, a) = (self.next, self.obs_dim, self.act_dim);
         self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
         self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
         self.actions[i * a..(i + 1) * a].copy_from_slice(action);
         self.rewards[i] = reward;
         self.costs[i] = cost;
-        self.terminated[i] = terminated;
+        self.flags[i] = flags.bits();
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -83,7 +86,12 @@ impl ReplayBuffer {
     }
     /// Reward and termination flag of transition `k`.
     pub fn reward_terminated(&self, k: usize) -> (f32, bool) {
-        (self.rewards[k], self.terminated[k])
+        (self.rewards[k], Flags::from_bits(self.flags[k]).terminated)
+    }
+
+    /// The records of transition `k`.
+    pub fn flags(&self, k: usize) -> Flags {
+        Flags::from_bits(self.flags[k])
     }
 
     /// Cost of transition `k`.
@@ -98,7 +106,8 @@ impl ReplayBuffer {
         ck.put_f32(&format!("{name}.actions"), &self.actions);
         ck.put_f32(&format!("{name}.rewards"), &self.rewards);
         ck.put_f32(&format!("{name}.costs"), &self.costs);
-        ck.put(&format!("{name}.terminated"), Array::U8(self.terminated.iter().map(|&t| t as u8).collect()));
+        // Under the old name: a checkpoint from before the other flags reads as terminated-only.
+        ck.put(&format!("{name}.terminated"), Array::U8(self.flags.clone()));
         ck.put(&format!("{name}.len_next"), Array::U32(vec![self.len as u32, self.next as u32]));
     }
     /// Restores what [`ReplayBuffer::save`] wrote into a buffer of the same shape.
@@ -111,7 +120,7 @@ impl ReplayBuffer {
         let term = ck.u8(&format!("{name}.terminated"))?;
         match (term.len() == self.capacity, ck.u32(&format!("{name}.len_next"))?) {
             (true, &[len, next]) if (len as usize) <= self.capacity && (next as usize) < self.capacity => {
-                self.terminated.iter_mut().zip(term).for_each(|(d, &t)| *d = t != 0);
+                self.flags.copy_from_slice(term);
                 (self.len, self.next) = (len as usize, next as usize);
                 Ok(())
             }
@@ -128,14 +137,15 @@ mod tests {
     fn keeps_the_newest_and_truncation_is_not_done() {
         let mut b = ReplayBuffer::new(3, 1, 2).unwrap();
         for i in 0..5 {
-            b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, 0.5 * i as f32, &[i as f32 + 1.0], i == 4);
+            let flags = Flags { terminated: i == 4, ..Flags::default() };
+            b.push(&[i as f32], &[i as f32, -(i as f32)], i as f32, 0.5 * i as f32, &[i as f32 + 1.0], flags);
         }
         assert_eq!(b.len(), 3);
         let mut kept: Vec<f32> = b.obs.clone();
         kept.sort_by(f32::total_cmp);
         assert_eq!(kept, vec![2.0, 3.0, 4.0]);
         // Only the transition flagged terminated is stored as done.
-        assert_eq!(b.terminated.iter().filter(|&&t| t).count(), 1);
+        assert_eq!((0..3).filter(|&k| b.flags(k).terminated).count(), 1);
         let (mut o, mut a, mut n) = ([0.0; 2], [0.0; 4], [0.0; 2]);
         b.gather(&[0, 1], &mut o, &mut a, &mut n);
         assert_eq!((o, a, n), ([3.0, 4.0], [3.0, -3.0, 4.0, -4.0], [4.0, 5.0]));

@@ -7,7 +7,7 @@
 //! Targets bootstrap unless the transition terminated: truncated transitions keep `γ·max Q(s')`.
 
 pub use crate::collect::replay::ReplayBuffer;
-use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, POSITIVE, UNIT, UNIT_POSITIVE};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
 use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
@@ -283,6 +283,10 @@ impl DqnRun {
     pub fn finished(&self) -> bool {
         self.t >= self.total_timesteps
     }
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.buf
+    }
     pub fn timesteps(&self) -> u64 {
         self.t
     }
@@ -335,8 +339,9 @@ impl DqnRun {
             };
             let envs = &mut self.stepper;
             envs.step(VecActions::Discrete(&[a]))?;
-            let (r, cost, term) = (envs.rewards()[0] as f32, envs.costs()[0] as f32, envs.terminated()[0]);
-            self.buf.push(&self.obs, &[a as f32], r, cost, envs.next_obs(0), term);
+            let (r, cost) = (envs.learned_reward(0) as f32, envs.costs()[0] as f32);
+            let stored = envs.learned_discrete(0, a) as f32;
+            self.buf.push(&self.obs, &[stored], r, cost, envs.next_obs(0), envs.flags(0));
             self.obs.copy_from_slice(envs.obs());
             if t.is_multiple_of(c.target_update_interval) {
                 polyak_update(&mut agent.target.params, &agent.q.params, c.tau);
@@ -420,8 +425,11 @@ impl Learner for DqnRun {
     fn planned_timesteps(&self) -> u64 {
         self.total_timesteps
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         DqnRun::save(self, ck)

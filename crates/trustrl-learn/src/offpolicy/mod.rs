@@ -17,7 +17,7 @@ use crate::LearnError;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::VecActions;
-use trustrl_env::{EnvMaker, Space};
+use trustrl_env::{ActionRef, EnvMaker, Space};
 
 /// Affine map between the policy's `[-1, 1]` and the action space's `[low, high]` (SB3's
 /// `scale_action` / `unscale_action`).
@@ -180,8 +180,16 @@ impl Collector {
         let envs = &mut self.stepper;
         envs.step(VecActions::Continuous(&self.env_action))?;
         self.t += 1;
-        let (r, c, term) = (envs.rewards()[0] as f32, envs.costs()[0] as f32, envs.terminated()[0]);
-        self.buf.push(&self.obs, unit, r, c, envs.next_obs(0), term);
+        let (r, c) = (envs.learned_reward(0) as f32, envs.costs()[0] as f32);
+        // The action stored is the policy's, or the one a safety layer executed in its place.
+        let stored = match envs.executed(0) {
+            Some(ActionRef::Continuous(a)) if a.len() == self.env_action.len() => {
+                self.scale.to_unit(a, &mut self.env_action);
+                &self.env_action[..]
+            }
+            _ => unit,
+        };
+        self.buf.push(&self.obs, stored, r, c, envs.next_obs(0), envs.flags(0));
         self.obs.copy_from_slice(envs.obs());
         Ok(envs.done(0))
     }

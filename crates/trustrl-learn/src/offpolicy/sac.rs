@@ -21,7 +21,7 @@
 //! `(α log π − min_j Q_j + λ·Q_c)/(1 + λ)` (Ha et al. 2020, "Learning to Walk in the Real World
 //! with Minimal Human Effort"; Ray et al. 2019).
 
-use crate::collect::{EpisodeBook, Finished};
+use crate::collect::{Finished, Stepper};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{SquashedGaussian, SquashedSample};
@@ -554,8 +554,11 @@ impl Learner for SacRun {
     fn planned_timesteps(&self) -> u64 {
         self.collector.total_timesteps
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.collector.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.collector.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.collector.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         SacRun::save(self, ck)

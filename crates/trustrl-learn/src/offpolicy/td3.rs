@@ -14,7 +14,7 @@
 //! Truncated transitions bootstrap, terminated ones do not. Critics run on two threads when
 //! `threads = 2`.
 
-use crate::collect::{EpisodeBook, Finished};
+use crate::collect::{Finished, Stepper};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, UNIT, UNIT_POSITIVE};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic, Noise, NoiseKind};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
@@ -479,8 +479,11 @@ impl Learner for Td3Run {
     fn planned_timesteps(&self) -> u64 {
         self.collector.total_timesteps
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.collector.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.collector.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.collector.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         Td3Run::save(self, ck)

@@ -19,7 +19,7 @@
 //! - [`Penalty::Reward`] — RCPO (Tessler, Mankowitz & Mannor 2019): rewards are penalized,
 //!   `r − λ·c`, before GAE; run λ with a small step size so that it moves slowest.
 
-use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SMOOTHING, UNIT};
 use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{Categorical, DiagGaussian};
@@ -37,7 +37,7 @@ use serde::{Deserialize, Serialize};
 use std::ops::Bound::{Excluded, Included, Unbounded};
 use trustrl_env::vector::VecActions;
 use trustrl_env::wrappers::{ObsNormStats, RunningMeanStd};
-use trustrl_env::EnvMaker;
+use trustrl_env::{ActionRef, EnvMaker};
 use trustrl_nn::{Adam, Mlp, Optimizer, RmsProp, Workspace};
 
 /// The optimizer of an on-policy learner.
@@ -690,7 +690,9 @@ struct RolloutBuffers {
     cost_adv: Vec<f32>,
     cost_ret: Vec<f32>,
     disc_ret_f32: Vec<f32>,
-    lp: Vec<f32>,
+    /// This step's network outputs and (categorical) log-probabilities, a row per copy.
+    step_out: Vec<f32>,
+    step_lp: Vec<f32>,
     ws_a: Workspace<f32>,
     ws_c: Workspace<f32>,
 }
@@ -751,7 +753,8 @@ impl PpoRun {
             cost_adv: f32s(mc, "the rollout")?,
             cost_ret: f32s(mc, "the rollout")?,
             disc_ret_f32: vec![0.0; n],
-            lp: vec![0.0; agent.n_actions],
+            step_out: vec![0.0; n * agent.n_actions],
+            step_lp: vec![0.0; n * agent.n_actions],
             ws_a: agent.actor.workspace(n.max(c.batch_size)),
             ws_c: agent.critic.workspace(n.max(c.batch_size)),
         };
@@ -844,13 +847,17 @@ impl PpoRun {
             for i in 0..n {
                 let out = &logits[i * na..(i + 1) * na];
                 let k = t * n + i;
+                // Kept for this step's row: a safety layer may replace the action, and the learner
+                // may learn from the executed one (its log-probability under the same policy).
+                b.step_out[i * na..(i + 1) * na].copy_from_slice(out);
                 match &agent.gaussian {
                     None => {
-                        Categorical::log_probs(out, &mut b.lp);
-                        let a = Categorical::sample(&b.lp, &mut agent.rng);
+                        let lp = &mut b.step_lp[i * na..(i + 1) * na];
+                        Categorical::log_probs(out, lp);
+                        let a = Categorical::sample(lp, &mut agent.rng);
                         b.actions[k] = a as f32;
                         b.step_disc[i] = a;
-                        b.logp_old[k] = b.lp[a];
+                        b.logp_old[k] = lp[a];
                     }
                     Some(g) => {
                         let a = &mut b.actions[k * na..(k + 1) * na];
@@ -877,7 +884,7 @@ impl PpoRun {
                 st.rms.update_batch(&self.cur);
                 self.cur.chunks_exact_mut(d).for_each(|o| st.normalize(o));
             }
-            let reward = |i: usize| venv.rewards()[i] - reward_penalty * venv.costs()[i];
+            let reward = |i: usize| venv.learned_reward(i) - reward_penalty * venv.costs()[i];
             if c.normalize_reward {
                 for (i, (g, g32)) in self.disc_ret.iter_mut().zip(&mut b.disc_ret_f32).enumerate() {
                     *g = *g * c.gamma + reward(i);
@@ -894,6 +901,17 @@ impl PpoRun {
                     reward(i) as f32
                 };
                 b.dones[k] = venv.done(i);
+                match (venv.executed(i), &agent.gaussian) {
+                    (Some(ActionRef::Discrete(a)), None) if a < na => {
+                        b.actions[k] = a as f32;
+                        b.logp_old[k] = b.step_lp[i * na + a];
+                    }
+                    (Some(ActionRef::Continuous(a)), Some(g)) if a.len() == na => {
+                        b.actions[k * na..(k + 1) * na].copy_from_slice(a);
+                        b.logp_old[k] = DiagGaussian::log_prob(&b.step_out[i * na..(i + 1) * na], &g.log_std, a);
+                    }
+                    _ => {}
+                }
                 if agent.cost.is_some() {
                     b.costs[k] = venv.costs()[i] as f32;
                 }
@@ -1059,8 +1077,11 @@ impl Learner for PpoRun {
     fn planned_timesteps(&self) -> u64 {
         PpoRun::planned_timesteps(self)
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         PpoRun::save(self, ck)

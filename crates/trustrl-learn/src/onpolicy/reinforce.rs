@@ -5,7 +5,7 @@
 //! Episodes cut by a time limit are completed with the baseline: the return of their last step
 //! bootstraps from `V(final_obs)`, terminated ones do not.
 
-use crate::collect::{EpisodeBook, Finished, Stepper, StepperState};
+use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, UNIT};
 use crate::distributions::Categorical;
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
@@ -247,7 +247,10 @@ impl ReinforceRun {
                 let envs = &mut self.stepper;
                 envs.step(VecActions::Discrete(&[a]))?;
                 self.t += 1;
-                rewards.push(envs.rewards()[0] as f32);
+                rewards.push(envs.learned_reward(0) as f32);
+                if let Some(last) = b_act.last_mut() {
+                    *last = envs.learned_discrete(0, *last);
+                }
                 if envs.done(0) {
                     if envs.truncated()[0] && !envs.terminated()[0] {
                         bootstrap = agent.baseline.forward(&mut self.wsv1, envs.next_obs(0))?[0];
@@ -340,8 +343,11 @@ impl Learner for ReinforceRun {
         // Whole episodes: the last batch may pass the total; until then the total is the plan.
         self.t.max(self.total_timesteps)
     }
-    fn book(&self) -> &EpisodeBook {
-        &self.stepper.book
+    fn stepper(&self) -> &Stepper {
+        &self.stepper
+    }
+    fn stepper_mut(&mut self) -> &mut Stepper {
+        &mut self.stepper
     }
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
         ReinforceRun::save(self, ck)

@@ -37,6 +37,12 @@ fn continuous_dims(env: &EnvMaker) -> Result<(usize, usize), LearnError> {
 
 /// Builds the learner `cfg.algo` names, on `env`, seeded with `cfg.seed`.
 pub fn build(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, LearnError> {
+    let mut learner = build_algo(cfg, env)?;
+    learner.stepper_mut().learn_from = cfg.learn_from;
+    Ok(learner)
+}
+
+fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, LearnError> {
     let (seed, total) = (cfg.seed, cfg.total_timesteps);
     Ok(match cfg.algo {
         Algo::Ppo | Algo::A2c | Algo::PpoLag | Algo::PpoPidLag | Algo::Rcpo => {

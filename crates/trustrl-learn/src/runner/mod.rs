@@ -26,7 +26,7 @@ pub mod algos;
 pub mod checkpoint;
 mod logs;
 
-use crate::collect::{EpisodeBook, Finished};
+use crate::collect::{Finished, Stepper};
 use crate::config::TrainConfig;
 use crate::export::{self, ActionHead};
 use crate::policy::{evaluate, FnActor, Policy};
@@ -156,8 +156,10 @@ pub trait Learner: Send {
     fn timesteps(&self) -> u64;
     /// Environment steps when finished (`total_timesteps` rounded up to whole units).
     fn planned_timesteps(&self) -> u64;
-    /// The training episodes: cost paid, catastrophes, interventions.
-    fn book(&self) -> &EpisodeBook;
+    /// The learner's one step path: its environments and the training episodes' book (cost paid,
+    /// catastrophes, interventions).
+    fn stepper(&self) -> &Stepper;
+    fn stepper_mut(&mut self) -> &mut Stepper;
     fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError>;
     fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError>;
     /// The deterministic policy to evaluate and export.
@@ -412,7 +414,7 @@ fn drive(
                 return Err(LearnError::Diverged { quantity: format!("{} ({v})", c.name), step: now });
             }
             let sps = now as f64 / elapsed(&st).max(1e-9);
-            let book = learner.book();
+            let book = &learner.stepper().book;
             let e = row.episodes;
             let mut line = csv(&[&now, &e.mean_return, &e.mean_cost, &e.count]);
             for v in &row.values {
@@ -473,7 +475,7 @@ fn drive(
     }
     let (mean, std, cost) = greedy.evaluate(env, cfg.eval_episodes, eval_seed)?;
     let env_steps = learner.timesteps();
-    let book = learner.book();
+    let book = &learner.stepper().book;
     let summary = Summary {
         env: cfg.env.to_string(),
         algo: toml::Value::try_from(cfg.algo).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
