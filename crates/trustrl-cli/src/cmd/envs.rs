@@ -37,6 +37,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     if args.json {
         outln!("{}", serde_json::Value::Array(rows))?;
+    } else {
+        outln!("wrapper kinds for [[env.wrappers]]:")?;
+        for kind in trustrl_env::Registry::builtin().wrappers() {
+            outln!("    {:<16} {}", kind.name, kind.description)?;
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
