@@ -476,16 +476,8 @@ fn a_diverging_run_stops_with_exit_1_naming_the_quantity() {
     let dir = std::env::temp_dir().join(format!("trustrl-cli-diverge-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/ppo-cartpole.toml");
-    let o = trustrl(&[
-        "train",
-        cfg.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--set",
-        "ppo.learning_rate=1e30",
-        "--set",
-        "total_timesteps=2048",
-    ]);
+    let (cfg, out) = (cfg.to_str().unwrap(), dir.to_str().unwrap());
+    let o = trustrl(&["train", cfg, "--out", out, "--set", "ppo.learning_rate=1e30", "--set", "total_timesteps=2048"]);
     assert_eq!(o.code, 1, "{}", o.stderr);
     assert!(o.stderr.contains("diverged") && o.stderr.contains("not finite at step"), "{}", o.stderr);
     assert!(!dir.join("policy.safetensors").exists());

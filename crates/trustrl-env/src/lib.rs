@@ -77,7 +77,7 @@ pub use env::{
 };
 pub use error::{EnvError, Result};
 pub use flat::{FlatAction, FlatEnv};
-pub use maker::{EnvConfig, EnvMaker, Registry, WrapperConfig, WrapperKind};
+pub use maker::{ApplyFn, EnvConfig, EnvMaker, Registry, WrapperConfig, WrapperKind};
 pub use params::{ParamSpec, PhysicalParams};
 pub use registry::{make, make_with, registry, spec, BuildFn, EnvSpec, Kwargs};
 pub use space::{BoxSpace, Discrete, MultiDiscrete, Space};

@@ -197,8 +197,11 @@ pub struct WrapperKind {
     /// One line, with the options and their defaults.
     pub description: &'static str,
     /// Wraps `env` per the entry's options.
-    pub apply: fn(&WrapperConfig, Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>>,
+    pub apply: ApplyFn,
 }
+
+/// Wraps an environment per a `[[env.wrappers]]` entry's options.
+pub type ApplyFn = fn(&WrapperConfig, Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>>;
 
 /// Options of `clip_action` (none).
 #[derive(Deserialize)]

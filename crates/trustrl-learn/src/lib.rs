@@ -1,35 +1,42 @@
 //! # trustrl-learn
 //!
 //! Learning on top of [`trustrl_env`] (environments) and [`trustrl_nn`] (networks). Data flows one
-//! way: environment → vector env rollout → learner update → policy → evaluation / run folder.
+//! way, and the modules follow it: environment spec → [`collect`] (the one step path and the
+//! stores it fills) → learners ([`onpolicy`], [`offpolicy`], [`tabular`], composed with
+//! [`constrained`]) → [`policy`] / [`export`] → [`runner`] (run folders) → [`study`] / [`stats`].
 //!
 //! Principal types:
-//! - [`ppo::Ppo`], the on-policy learner: PPO with [`ppo::PpoConfig`] (categorical head, or a
-//!   Gaussian head with a state-independent log-std for `Box` actions), and A2C as its
-//!   configuration [`ppo::A2cConfig`]; optional VecNormalize-style observation/reward normalization;
-//! - [`reinforce::Reinforce`] (REINFORCE with a learned baseline);
-//! - [`dqn::Dqn`] (DQN / Double DQN), [`sac::Sac`] (SAC with automatic entropy tuning) and
-//!   [`td3::Td3`] (TD3, and DDPG as [`td3::DdpgConfig`]), sharing [`replay::ReplayBuffer`] and the
-//!   parts in [`offpolicy`] ([`offpolicy::Collector`], [`offpolicy::Critic`], noises, action scaling);
-//! - [`tabular`] (Q-learning, SARSA, Expected SARSA);
-//! - each learner's `…Run` (e.g. [`ppo::PpoRun`]): a training run advanced one unit at a time, with
-//!   `save` / `load` into a [`checkpoint::Checkpoint`] for bit-for-bit resume;
-//! - [`config::TrainConfig`] (TOML, unknown keys rejected by name) and [`run::run`], which drives any
-//!   of them and writes a run folder (`config.toml`, `metrics.csv`, `evaluations.csv`,
-//!   `checkpoint.safetensors`, `summary.json`, and for network policies the exported
-//!   `policy.json` + `policy.safetensors`, see [`export`]);
+//! - [`collect::Stepper`]: every learner and every evaluation steps its environments (built by a
+//!   [`trustrl_env::EnvMaker`] from the config's `[env]` spec, wrappers included) through it; it
+//!   keeps the [`collect::EpisodeBook`] (returns, costs, cost paid in training, catastrophes,
+//!   interventions), guards against non-finite observations, and says which action and reward a
+//!   learner learns from when a safety layer replaced its proposal ([`collect::LearnFrom`]);
+//!   [`collect::replay::ReplayBuffer`] stores transitions with their [`collect::Flags`];
+//! - [`onpolicy::ppo::Ppo`]: PPO with [`onpolicy::ppo::PpoConfig`] (categorical head, or a
+//!   Gaussian head with a state-independent log-std for `Box` actions), A2C as its configuration
+//!   [`onpolicy::ppo::A2cConfig`]; [`onpolicy::reinforce::Reinforce`] (REINFORCE with a baseline);
+//! - [`offpolicy::dqn::Dqn`] (DQN / Double DQN), [`offpolicy::sac::Sac`] (SAC with automatic
+//!   entropy tuning) and [`offpolicy::td3::Td3`] (TD3, and DDPG as [`offpolicy::td3::DdpgConfig`]),
+//!   sharing the parts in [`offpolicy`] ([`offpolicy::Collector`], [`offpolicy::Critic`], noises,
+//!   action scaling); [`tabular`] (Q-learning, SARSA, Expected SARSA);
+//! - [`constrained::lagrange`]: Lagrange and PID multipliers, the parts constrained learners are
+//!   composed from: [`onpolicy::ppo::Ppo::with_cost`] (PPO-Lag, PPO-PID-Lag, RCPO) and
+//!   [`offpolicy::sac::Sac::with_cost`] (SAC-Lag);
+//! - [`runner::Learner`]: the public trait every algorithm's `…Run` implements (it owns its agent
+//!   and is advanced one unit at a time, saved to and loaded from a
+//!   [`runner::checkpoint::Checkpoint`] for bit-for-bit resume); [`runner::algos::build`] is the
+//!   one registration an algorithm adds; [`runner::run`] drives any learner and writes the run
+//!   folder (never overwriting one silently; stopping on divergence);
+//! - [`config::TrainConfig`] (TOML, unknown keys rejected by name, every value validated);
 //! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment;
-//! - [`lagrange`]: Lagrange multipliers for cost constraints ([`lagrange::Lagrange`],
-//!   [`lagrange::PidLagrangian`]), the parts the constrained learners are composed from:
-//!   [`ppo::Ppo::with_cost`] adds a cost critic and a multiplier to PPO ([`ppo::Penalty::Advantage`]:
-//!   PPO-Lag / PPO-PID-Lag; [`ppo::Penalty::Reward`]: RCPO), [`sac::Sac::with_cost`] makes SAC-Lag;
 //! - [`study`]: several configs × seeds summarized (final return and cost, cumulative training
-//!   cost, cost overshoot), as `trustrl study` prints;
-//! - [`stats`]: robust statistics over few runs (Agarwal et al. 2021): the interquartile mean,
-//!   the probability of improvement, and their stratified-bootstrap confidence intervals.
+//!   cost, cost overshoot), as `trustrl study` prints; [`stats`]: robust statistics over few runs
+//!   (Agarwal et al. 2021): the interquartile mean, the probability of improvement, and their
+//!   stratified-bootstrap confidence intervals.
 //!
-//! Building blocks: [`gae::gae`], [`distributions::Categorical`], [`distributions::DiagGaussian`],
-//! [`distributions::SquashedGaussian`].
+//! Shared pieces: [`schedule::Schedule`], [`nets`] (the two SB3 network families),
+//! [`files::write_atomic`], [`onpolicy::gae::gae`], [`distributions::Categorical`],
+//! [`distributions::DiagGaussian`], [`distributions::SquashedGaussian`].
 
 mod alloc;
 pub mod collect;

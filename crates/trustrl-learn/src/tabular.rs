@@ -7,7 +7,7 @@
 use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::runner::checkpoint::Checkpoint;
-use crate::runner::{free, Column, Greedy, Learner, Report};
+use crate::runner::{forward_learner, free, Column, Greedy, Learner, Report};
 use crate::schedule::Schedule;
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
@@ -275,6 +275,7 @@ impl TabularRun {
     }
 }
 impl Learner for TabularRun {
+    forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[free("episode"), free("length"), free("epsilon"), free("alpha")];
         C
@@ -291,26 +292,8 @@ impl Learner for TabularRun {
             update_flops: 0.0,
         }))
     }
-    fn finished(&self) -> bool {
-        TabularRun::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        TabularRun::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         self.total_timesteps
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        TabularRun::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        TabularRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         Greedy::Table(&self.table)

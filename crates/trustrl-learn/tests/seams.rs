@@ -14,6 +14,13 @@ use trustrl_learn::runner::checkpoint::Checkpoint;
 use trustrl_learn::runner::{run, Outcome, RunOptions};
 use trustrl_learn::LearnError;
 
+/// `Wrapper`'s `Inner`, `inner` and `inner_mut` for a newtype over a [`FlatEnv`].
+macro_rules! over_flat {
+    () => {
+        over_flat!();
+    };
+}
+
 /// Steps taken through every `count_steps` wrapper in this process.
 static STEPS: AtomicU64 = AtomicU64::new(0);
 
@@ -21,13 +28,7 @@ static STEPS: AtomicU64 = AtomicU64::new(0);
 struct CountSteps(FlatEnv);
 
 impl Wrapper for CountSteps {
-    type Inner = FlatEnv;
-    fn inner(&self) -> &FlatEnv {
-        &self.0
-    }
-    fn inner_mut(&mut self) -> &mut FlatEnv {
-        &mut self.0
-    }
+    over_flat!();
     fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
         STEPS.fetch_add(1, Ordering::Relaxed);
         self.0.step(action)
@@ -201,13 +202,7 @@ fn a_non_finite_observation_stops_the_run() {
     #[derive(Clone)]
     struct NanAfter(FlatEnv, u32);
     impl Wrapper for NanAfter {
-        type Inner = FlatEnv;
-        fn inner(&self) -> &FlatEnv {
-            &self.0
-        }
-        fn inner_mut(&mut self) -> &mut FlatEnv {
-            &mut self.0
-        }
+        over_flat!();
         fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
             let mut s = self.0.step(action)?;
             self.1 += 1;
@@ -240,13 +235,7 @@ fn a_non_finite_observation_stops_the_run() {
 struct PushLeft(FlatEnv);
 
 impl Wrapper for PushLeft {
-    type Inner = FlatEnv;
-    fn inner(&self) -> &FlatEnv {
-        &self.0
-    }
-    fn inner_mut(&mut self) -> &mut FlatEnv {
-        &mut self.0
-    }
+    over_flat!();
     fn on_step(&mut self, action: &FlatAction) -> trustrl_env::Result<Step<Vec<f32>>> {
         let mut s = self.0.step(&FlatAction::Discrete(0))?;
         s.info.intervention = Some(trustrl_env::Intervention {

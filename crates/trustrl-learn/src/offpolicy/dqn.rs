@@ -10,7 +10,7 @@ pub use crate::collect::replay::ReplayBuffer;
 use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, POSITIVE, UNIT, UNIT_POSITIVE};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
+use crate::runner::{argmax, forward_learner, free, guarded, nonfinite, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -403,6 +403,7 @@ impl DqnRun {
 }
 
 impl Learner for DqnRun {
+    forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[guarded("loss"), guarded("q_mean"), free("epsilon")];
         C
@@ -416,26 +417,8 @@ impl Learner for DqnRun {
             update_flops: s.update_flops,
         }))
     }
-    fn finished(&self) -> bool {
-        DqnRun::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        DqnRun::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         self.total_timesteps
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        DqnRun::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        DqnRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         argmax(&self.agent.q, None)

@@ -21,13 +21,13 @@
 //! `(α log π − min_j Q_j + λ·Q_c)/(1 + λ)` (Ha et al. 2020, "Learning to Walk in the Real World
 //! with Minimal Human Effort"; Ray et al. 2019).
 
-use crate::collect::{Finished, Stepper};
+use crate::collect::Finished;
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{SquashedGaussian, SquashedSample};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
+use crate::runner::{forward_learner, free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -521,6 +521,7 @@ impl SacRun {
     }
 }
 impl Learner for SacRun {
+    forward_learner!(collector.stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[
             guarded("actor_loss"),
@@ -545,26 +546,8 @@ impl Learner for SacRun {
             update_flops: s.update_flops,
         }))
     }
-    fn finished(&self) -> bool {
-        SacRun::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        SacRun::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         self.collector.total_timesteps
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.collector.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.collector.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        SacRun::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        SacRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         let scale = &self.collector.scale;

@@ -14,11 +14,11 @@
 //! Truncated transitions bootstrap, terminated ones do not. Critics run on two threads when
 //! `threads = 2`.
 
-use crate::collect::{Finished, Stepper};
+use crate::collect::Finished;
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, UNIT, UNIT_POSITIVE};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic, Noise, NoiseKind};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
+use crate::runner::{forward_learner, free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -452,6 +452,7 @@ impl Td3Run {
     }
 }
 impl Learner for Td3Run {
+    forward_learner!(collector.stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[free("actor_loss"), guarded("critic_loss")];
         C
@@ -470,26 +471,8 @@ impl Learner for Td3Run {
             update_flops: s.update_flops,
         }))
     }
-    fn finished(&self) -> bool {
-        Td3Run::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        Td3Run::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         self.collector.total_timesteps
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.collector.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.collector.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        Td3Run::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        Td3Run::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         tanh_policy(self.agent.actor.clone(), &self.collector.scale)

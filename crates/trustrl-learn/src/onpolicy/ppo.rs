@@ -28,7 +28,7 @@ use crate::nets::tanh_orthogonal;
 use crate::onpolicy::gae::gae;
 use crate::policy::Policy;
 use crate::runner::checkpoint::{load_optimizer, put_optimizer, Checkpoint};
-use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
+use crate::runner::{argmax, forward_learner, free, guarded, nonfinite, Column, Greedy, Learner, Report};
 use crate::schedule::Schedule;
 use crate::LearnError;
 use rand::seq::SliceRandom;
@@ -1025,6 +1025,7 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
 pub use crate::policy::EVAL_MAX_STEPS;
 
 impl Learner for PpoRun {
+    forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[
             free("iteration"),
@@ -1068,26 +1069,8 @@ impl Learner for PpoRun {
             update_flops: s.update_flops,
         }))
     }
-    fn finished(&self) -> bool {
-        PpoRun::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        PpoRun::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         PpoRun::planned_timesteps(self)
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        PpoRun::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        PpoRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         match &self.agent.gaussian {

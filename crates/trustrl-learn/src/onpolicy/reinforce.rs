@@ -9,7 +9,7 @@ use crate::collect::{Finished, Stepper, StepperState};
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, UNIT};
 use crate::distributions::Categorical;
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{argmax, free, guarded, nonfinite, Column, Greedy, Learner, Report};
+use crate::runner::{argmax, forward_learner, free, guarded, nonfinite, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -319,6 +319,7 @@ impl ReinforceRun {
     }
 }
 impl Learner for ReinforceRun {
+    forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
         const C: &[Column] = &[free("update"), guarded("baseline_loss"), guarded("entropy")];
         C
@@ -333,27 +334,9 @@ impl Learner for ReinforceRun {
             update_flops: 0.0,
         }))
     }
-    fn finished(&self) -> bool {
-        ReinforceRun::finished(self)
-    }
-    fn timesteps(&self) -> u64 {
-        ReinforceRun::timesteps(self)
-    }
     fn planned_timesteps(&self) -> u64 {
         // Whole episodes: the last batch may pass the total; until then the total is the plan.
         self.t.max(self.total_timesteps)
-    }
-    fn stepper(&self) -> &Stepper {
-        &self.stepper
-    }
-    fn stepper_mut(&mut self) -> &mut Stepper {
-        &mut self.stepper
-    }
-    fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
-        ReinforceRun::save(self, ck)
-    }
-    fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
-        ReinforceRun::load(self, ck)
     }
     fn greedy(&self) -> Greedy<'_> {
         argmax(&self.agent.policy, None)

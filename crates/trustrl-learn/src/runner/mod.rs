@@ -172,6 +172,33 @@ pub trait Learner: Send {
     }
 }
 
+/// Implements the [`Learner`] methods that forward to a run's inherent `finished`, `timesteps`,
+/// `save` and `load`, and hand out its stepper at the field path given (`stepper`,
+/// `collector.stepper`).
+macro_rules! forward_learner {
+    ($($path:ident).+) => {
+        fn finished(&self) -> bool {
+            Self::finished(self)
+        }
+        fn timesteps(&self) -> u64 {
+            Self::timesteps(self)
+        }
+        fn save(&self, ck: &mut $crate::runner::checkpoint::Checkpoint) -> Result<(), $crate::LearnError> {
+            Self::save(self, ck)
+        }
+        fn load(&mut self, ck: &$crate::runner::checkpoint::Checkpoint) -> Result<(), $crate::LearnError> {
+            Self::load(self, ck)
+        }
+        fn stepper(&self) -> &$crate::collect::Stepper {
+            &self.$($path).+
+        }
+        fn stepper_mut(&mut self) -> &mut $crate::collect::Stepper {
+            &mut self.$($path).+
+        }
+    };
+}
+pub(crate) use forward_learner;
+
 /// One line of progress, for any algorithm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
