@@ -468,6 +468,12 @@ fn train_refuses_a_used_run_folder_and_force_replaces_it() {
     forced.push("--force");
     let o = trustrl(&forced);
     assert_eq!(o.code, 0, "{}", o.stderr);
+    // A config kept inside the run folder is never replaced by --force.
+    let inner = dir.join("my.toml");
+    std::fs::copy(&cfg, &inner).unwrap();
+    let o = trustrl(&["train", inner.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--force"]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert_eq!(std::fs::read(&inner).unwrap(), std::fs::read(&cfg).unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -342,8 +342,10 @@ impl TrainConfig {
         }
     }
 
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
+    /// The resolved config as TOML (what a run folder's `config.toml` holds).
+    pub fn to_toml(&self) -> Result<String, LearnError> {
+        toml::to_string(self)
+            .map_err(|e| LearnError::Config(format!("the resolved config cannot be written as TOML: {e}")))
     }
 }
 
@@ -411,7 +413,7 @@ mod tests {
     fn overrides_and_defaults() {
         let c = TrainConfig::from_toml(BASE, &["ppo.n_envs=4".into(), "seed=9".into()]).unwrap();
         assert_eq!((c.ppo.n_envs, c.seed, c.eval_episodes, c.ppo.n_steps), (4, 9, 10, 2048));
-        let round = TrainConfig::from_toml(&c.to_toml(), &[]).unwrap();
+        let round = TrainConfig::from_toml(&c.to_toml().unwrap(), &[]).unwrap();
         assert_eq!(round, c, "the resolved config written to a run folder parses back");
     }
 }

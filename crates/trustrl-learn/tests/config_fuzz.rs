@@ -52,7 +52,7 @@ const OPTIONAL: &[&str] =
 /// Every key the config's algorithm reads (the file's and the defaults'), with its resolved value:
 /// the resolved config lists every field.
 fn keys(cfg: &TrainConfig) -> Vec<(String, Option<toml::Value>)> {
-    let table: toml::Table = cfg.to_toml().parse().unwrap();
+    let table: toml::Table = cfg.to_toml().unwrap().parse().unwrap();
     let algo = table["algo"].as_str().unwrap().to_string();
     let mut out = Vec::new();
     for (k, v) in &table {
@@ -93,7 +93,7 @@ fn values(v: Option<&toml::Value>) -> Vec<String> {
 /// Overrides that keep a case short (one unit of a few hundred steps, small networks), except
 /// for the key under test.
 fn shrink(cfg: &TrainConfig, key: &str) -> Vec<String> {
-    let algo = cfg.to_toml().parse::<toml::Table>().unwrap()["algo"].as_str().unwrap().to_string();
+    let algo = cfg.to_toml().unwrap().parse::<toml::Table>().unwrap()["algo"].as_str().unwrap().to_string();
     let mut o = vec![("total_timesteps".to_string(), "256"), ("eval_episodes".into(), "2")];
     for s in sections(&algo) {
         let set: &[(&str, &str)] = match *s {
@@ -267,7 +267,7 @@ fn every_shipped_config_trains_a_unit_on_its_environment() {
         let cfg = TrainConfig::from_toml(&text, &[]).unwrap();
         // The file's hyperparameters, but a short first unit: an on-policy rollout of ~256 steps,
         // off-policy learning from step 100 on.
-        let t = cfg.to_toml().parse::<toml::Table>().unwrap();
+        let t = cfg.to_toml().unwrap().parse::<toml::Table>().unwrap();
         let mut o = vec![];
         for s in sections(t["algo"].as_str().unwrap()) {
             match *s {

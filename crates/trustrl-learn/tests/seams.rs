@@ -17,7 +17,13 @@ use trustrl_learn::LearnError;
 /// `Wrapper`'s `Inner`, `inner` and `inner_mut` for a newtype over a [`FlatEnv`].
 macro_rules! over_flat {
     () => {
-        over_flat!();
+        type Inner = FlatEnv;
+        fn inner(&self) -> &FlatEnv {
+            &self.0
+        }
+        fn inner_mut(&mut self) -> &mut FlatEnv {
+            &mut self.0
+        }
     };
 }
 
@@ -156,7 +162,33 @@ fn a_run_folder_is_never_overwritten_silently() {
     let msg = run(&cfg, &out, &force, |_| {}).unwrap_err().to_string();
     assert!(msg.contains("notes.txt"), "{msg}");
     assert_eq!(contents(&out), before);
-    let _ = std::fs::remove_dir_all(&out);
+    // --force on a folder that holds no run (a hand-written config, say) removes nothing.
+    let mine = dir("not-a-run");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("config.toml"), "# my notes\n").unwrap();
+    assert!(run(&cfg, &mine, &force, |_| {}).unwrap_err().to_string().contains("does not hold one"));
+    assert_eq!(std::fs::read_to_string(mine.join("config.toml")).unwrap(), "# my notes\n");
+    // A finished run whose checkpoint was deleted is not retrained over its results.
+    std::fs::remove_file(out.join("notes.txt")).unwrap();
+    std::fs::remove_file(out.join("checkpoint.safetensors")).unwrap();
+    let before = contents(&out);
+    let resume = RunOptions { resume: true, ..Default::default() };
+    let e = run(&cfg, &out, &resume, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("finished run"), "{e}");
+    assert_eq!(contents(&out), before);
+    // A resume whose second log disagrees with the checkpoint cuts neither log.
+    let stopped = dir("refuse-resume");
+    let big = TrainConfig::from_toml(&cfg.to_toml().unwrap(), &["total_timesteps=2048".into(), "eval_freq=256".into()])
+        .unwrap();
+    run(&big, &stopped, &RunOptions { stop_at: Some(1024), ..Default::default() }, |_| {}).unwrap();
+    std::fs::write(stopped.join("evaluations.csv"), "timesteps\n").unwrap();
+    let before = contents(&stopped);
+    let e = run(&big, &stopped, &resume, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("evaluations.csv") && e.to_string().contains("nothing was changed"), "{e}");
+    assert_eq!(contents(&stopped), before, "metrics.csv is not cut when evaluations.csv is refused");
+    for d in [&out, &mine, &stopped] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }
 
 #[test]
@@ -225,7 +257,7 @@ fn a_non_finite_observation_stops_the_run() {
     let out = dir("nan-obs");
     let e = run(&cfg, &out, &RunOptions { registry: Arc::new(r), ..Default::default() }, |_| {}).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("observation component 1") && msg.contains("149"), "{msg}");
+    assert!(msg.contains("observation component 1") && msg.contains("150"), "{msg}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

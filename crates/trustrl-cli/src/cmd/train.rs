@@ -57,6 +57,18 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         (None, Some(o)) => o,
         (None, None) => PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)),
     };
+    // --force replaces a run's files: never the config being trained from.
+    let inside = |dir: &PathBuf| {
+        let parent = config_path.canonicalize().ok().and_then(|p| p.parent().map(|p| p.to_path_buf()));
+        parent.is_some() && parent == dir.canonicalize().ok()
+    };
+    if a.force && inside(&out) {
+        return usage(format!(
+            "--force would replace {} inside the run folder {}; keep configs outside run folders",
+            config_path.display(),
+            out.display()
+        ));
+    }
     let opts = trustrl_learn::runner::RunOptions {
         resume: a.resume.is_some(),
         force: a.force,

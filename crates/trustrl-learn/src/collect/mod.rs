@@ -148,6 +148,17 @@ impl Stepper {
     pub fn step(&mut self, actions: VecActions<'_>) -> Result<(), LearnError> {
         self.venv.step(actions)?;
         self.check_obs(self.venv.obs())?;
+        if self.learn_from == LearnFrom::Executed {
+            let unrecorded =
+                (0..self.num_envs()).any(|i| self.replaced(i).is_some_and(|iv| iv.executed.as_ref().is_none()));
+            if unrecorded {
+                return Err(LearnError::Config(
+                    "learn_from = \"executed\": a safety layer replaced an action without recording the executed one \
+                     (continuous actions wider than 16 values are not recorded); use learn_from = \"proposed\""
+                        .into(),
+                ));
+            }
+        }
         for i in 0..self.venv.num_envs() {
             if let Some(fo) = self.venv.final_obs(i) {
                 self.check_obs(fo)?;
@@ -169,7 +180,8 @@ impl Stepper {
             None => Ok(()),
             Some(k) => Err(LearnError::Diverged {
                 quantity: format!("observation component {} ({})", k % self.venv.obs_dim().max(1), obs[k]),
-                step: self.book.steps,
+                // Counting the step that produced it (the book is written after the check).
+                step: self.book.steps + self.venv.num_envs() as u64,
             }),
         }
     }

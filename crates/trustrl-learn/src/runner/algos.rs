@@ -49,6 +49,14 @@ fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, Lea
             let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
             let obs_dim = env.observation_space().flat_dim();
             let mut agent = match env.action_space() {
+                Space::Box(b) if !b.is_bounded() => {
+                    return Err(LearnError::Config(format!(
+                        "algo: {} has the unbounded action space {}; PPO clips its actions to a bounded Box itself \
+                         (as SB3), so leave out wrappers such as clip_action that unbound it",
+                        env.config(),
+                        env.action_space()
+                    )))
+                }
                 Space::Box(b) => Ppo::new_continuous(on_policy, obs_dim, b.low.clone(), b.high.clone(), seed)?,
                 _ => {
                     let (obs_dim, n_actions) = discrete_dims(env)?;

@@ -4,7 +4,7 @@ use crate::files::io;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use std::io::{Seek, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// How much of a log a checkpoint covers: its length and a hash of those bytes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -44,10 +44,10 @@ impl Log {
         Ok(log)
     }
 
-    /// Reopens `path` for a resume: checks that its first `covered.bytes` bytes are the ones the
-    /// checkpoint saw (without writing anything when they are not), then cuts what came after.
-    pub fn resume(path: PathBuf, covered: Covered) -> Result<Self, LearnError> {
-        let bytes = std::fs::read(&path).map_err(io(&path))?;
+    /// Checks that the first `covered.bytes` bytes of `path` are the ones the checkpoint saw,
+    /// writing nothing; returns their hash for [`Log::resume`]. Check every log before resuming any.
+    pub fn check(path: &Path, covered: Covered) -> Result<u64, LearnError> {
+        let bytes = std::fs::read(path).map_err(io(path))?;
         let n = covered.bytes as usize;
         let mismatch = |why: String| {
             LearnError::RunFolder(format!(
@@ -62,6 +62,12 @@ impl Log {
         if covered.fnv1a.is_some_and(|h| h != hash) {
             return Err(mismatch("its contents changed since the checkpoint".into()));
         }
+        Ok(hash)
+    }
+
+    /// Reopens a log that [`Log::check`] passed (with the hash it returned), cutting what came after
+    /// the checkpoint.
+    pub fn resume(path: PathBuf, covered: Covered, hash: u64) -> Result<Self, LearnError> {
         let mut f = std::fs::OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
         f.set_len(covered.bytes).map_err(io(&path))?;
         f.seek(std::io::SeekFrom::End(0)).map_err(io(&path))?;
@@ -79,10 +85,11 @@ impl Log {
         }
     }
 
-    /// Flushes and returns what the file now holds, for a checkpoint.
+    /// Flushes and returns what the file now holds, for a checkpoint. A write error stays: the log
+    /// never again claims bytes it may not hold.
     pub fn flush(&mut self) -> Result<Covered, LearnError> {
-        if let Some(e) = self.err.take() {
-            return Err(io(&self.path)(e));
+        if let Some(e) = &self.err {
+            return Err(io(&self.path)(std::io::Error::new(e.kind(), e.to_string())));
         }
         self.w.flush().map_err(io(&self.path))?;
         Ok(Covered { bytes: self.written, fnv1a: Some(self.hash) })
@@ -104,17 +111,18 @@ mod tests {
         log.line("3,4"); // after the checkpoint: cut on resume
         log.flush().unwrap();
         drop(log);
-        let mut log = Log::resume(p.clone(), covered).unwrap();
+        let hash = Log::check(&p, covered).unwrap();
+        let mut log = Log::resume(p.clone(), covered, hash).unwrap();
         log.line("5,6");
         assert_eq!(log.flush().unwrap().bytes, std::fs::read(&p).unwrap().len() as u64);
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n5,6\n");
         drop(log);
         // A different file of the same length, and a shorter one: refused, bytes untouched.
         std::fs::write(&p, "a,b\n9,9\n5,6\n").unwrap();
-        assert!(matches!(Log::resume(p.clone(), covered), Err(LearnError::RunFolder(_))));
+        assert!(matches!(Log::check(&p, covered), Err(LearnError::RunFolder(_))));
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n9,9\n5,6\n");
         std::fs::write(&p, "a,b\n").unwrap();
-        let e = Log::resume(p.clone(), covered).err().unwrap().to_string();
+        let e = Log::check(&p, covered).err().unwrap().to_string();
         assert!(e.contains("m.csv") && e.contains("nothing was changed"), "{e}");
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n");
         std::fs::remove_dir_all(&dir).unwrap();

@@ -289,8 +289,14 @@ pub const RUN_FILES: &[&str] = &[
     "policy.safetensors",
 ];
 
+/// Whether `out` holds a run this crate wrote: a checkpoint, or a `metrics.csv` with its header.
+fn looks_like_a_run(out: &Path) -> bool {
+    let header = std::fs::read_to_string(out.join("metrics.csv")).ok();
+    out.join(checkpoint::FILE).is_file() || header.is_some_and(|h| h.starts_with("timesteps,"))
+}
+
 /// Makes `out` ready for a fresh run: created if missing; refused if it holds anything, unless
-/// `force`, which removes the files of an earlier run (and refuses if anything else is there).
+/// `force` and it holds an earlier run and nothing else: then that run's files are removed.
 fn prepare_fresh(out: &Path, force: bool) -> Result<(), LearnError> {
     let entries: Vec<String> = match std::fs::read_dir(out) {
         Ok(rd) => rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect(),
@@ -304,7 +310,19 @@ fn prepare_fresh(out: &Path, force: bool) -> Result<(), LearnError> {
             shown(&entries)
         )));
     }
-    let ours = |name: &str| RUN_FILES.iter().any(|f| name == *f || name.strip_suffix(".tmp") == Some(f));
+    if entries.is_empty() {
+        return std::fs::create_dir_all(out).map_err(crate::files::io(out));
+    }
+    if !looks_like_a_run(out) {
+        return Err(LearnError::RunFolder(format!(
+            "{}: --force replaces an earlier run, and this folder does not hold one (no checkpoint or metrics.csv); choose another --out",
+            out.display()
+        )));
+    }
+    let ours = |name: &String| {
+        let run_file = RUN_FILES.iter().any(|f| name == f || name.strip_suffix(".tmp") == Some(f));
+        run_file && out.join(name).symlink_metadata().is_ok_and(|m| m.is_file())
+    };
     let foreign: Vec<String> = entries.iter().filter(|n| !ours(n)).cloned().collect();
     if !foreign.is_empty() {
         return Err(LearnError::RunFolder(format!(
@@ -316,7 +334,7 @@ fn prepare_fresh(out: &Path, force: bool) -> Result<(), LearnError> {
     for name in &entries {
         std::fs::remove_file(out.join(name)).map_err(crate::files::io(&out.join(name)))?;
     }
-    std::fs::create_dir_all(out).map_err(crate::files::io(out))
+    Ok(())
 }
 
 fn shown(names: &[String]) -> String {
@@ -377,7 +395,7 @@ fn drive(
     learner: &mut dyn Learner,
     mut progress: impl FnMut(&Progress),
 ) -> Result<Outcome, LearnError> {
-    let config = cfg.to_toml();
+    let config = cfg.to_toml()?;
     let mut st = DriverState { config: config.clone(), ..DriverState::default() };
     let metrics_path = out.join("metrics.csv");
     let evals_path = out.join("evaluations.csv");
@@ -394,10 +412,23 @@ fn drive(
             )));
         }
         learner.load(&ck)?;
-        (Log::resume(metrics_path, st.metrics)?, Log::resume(evals_path, st.evaluations)?)
+        // Both logs are checked before either is cut: a refused resume changes nothing.
+        let (hm, he) = (Log::check(&metrics_path, st.metrics)?, Log::check(&evals_path, st.evaluations)?);
+        (Log::resume(metrics_path, st.metrics, hm)?, Log::resume(evals_path, st.evaluations, he)?)
     } else {
         if opts.resume {
-            let saved = std::fs::read_to_string(out.join("config.toml")).map_err(crate::files::io(out))?;
+            // No checkpoint: a run killed before its first one starts again, but a finished run
+            // whose checkpoint was deleted is not retrained over its results.
+            if let Some(done) =
+                ["summary.json", "policy.json", "policy.safetensors"].iter().find(|f| out.join(f).exists())
+            {
+                return Err(LearnError::RunFolder(format!(
+                    "{}: no checkpoint to resume from, and the folder holds a finished run's {done}; nothing was changed",
+                    out.display()
+                )));
+            }
+            let path = out.join("config.toml");
+            let saved = std::fs::read_to_string(&path).map_err(crate::files::io(&path))?;
             if saved != config {
                 return Err(LearnError::RunFolder(format!(
                     "{}: config.toml is not this run's config; resume with the run folder's config.toml",
@@ -465,9 +496,12 @@ fn drive(
             let mut greedy = learner.greedy();
             let (m, s, c) = greedy.evaluate(env, cfg.eval_episodes, periodic_seed)?;
             evals.line(&csv(&[&now, &m, &s, &c]));
-            if let (true, Greedy::Policy(p)) = (cfg.keep_best, &greedy) {
+            // A policy is kept only on a finite score (a NaN one would never be beaten).
+            if let (true, Greedy::Policy(p), true) = (cfg.keep_best, &greedy, m.is_finite() && c.is_finite()) {
                 let feasible = learner.constraint().is_none_or(|(limit, _)| c <= limit);
-                if replaces_best(m, c, feasible, st.best.as_ref()) && p.net.params.iter().all(|v| v.is_finite()) {
+                let finite = p.net.params.iter().all(|v| v.is_finite())
+                    && p.normalize.as_ref().is_none_or(|n| n.rms.mean.iter().chain(&n.rms.var).all(|v| v.is_finite()));
+                if replaces_best(m, c, feasible, st.best.as_ref()) && finite {
                     st.best = Some(BestPolicy {
                         timesteps: now,
                         score: m,
