@@ -6,7 +6,9 @@
 
 Implements the `trustrl-policy/1` format (see crates/trustrl-learn/src/export.rs): optional
 observation normalization, dense layers `y = act(W @ x + b)` with W of shape [out, in], and the
-action head (`argmax`, `tanh`, `clip`). Prints each episode's return and the mean.
+action head (`argmax`, `tanh`, `clip`), on the environment `env_spec` describes (parameters, time
+limit, the `clip_action` / `rescale_action` wrappers; any other wrapper kind is refused). Prints
+each episode's return and the mean.
 """
 import argparse
 import json
@@ -52,6 +54,31 @@ class Policy:
         raise ValueError(f"unknown action kind {head['kind']}")
 
 
+def make_env(spec):
+    """The environment the policy was trained on: `env`, or the `env_spec` table (physical
+    parameters, time limit, wrappers) where the run declared more than an ID."""
+    env_spec = spec.get("env_spec") or {"id": spec["env"]}
+    kwargs = {}
+    if "max_episode_steps" in env_spec:
+        kwargs["max_episode_steps"] = env_spec["max_episode_steps"]
+    env = gym.make(env_spec["id"], **env_spec.get("options", {}), **kwargs)
+    for name, value in env_spec.get("params", {}).items():
+        if not hasattr(env.unwrapped, name):
+            raise SystemExit(f"{env_spec['id']} has no parameter `{name}` in Gymnasium; cannot reproduce the run's env")
+        setattr(env.unwrapped, name, value)
+    if env_spec.get("params") and env_spec["id"] == "CartPole-v1":
+        u = env.unwrapped  # Gymnasium derives these once, in __init__
+        u.total_mass, u.polemass_length = u.masspole + u.masscart, u.masspole * u.length
+    for w in env_spec.get("wrappers", []):
+        if w["kind"] == "clip_action":
+            env = gym.wrappers.ClipAction(env)
+        elif w["kind"] == "rescale_action":
+            env = gym.wrappers.RescaleAction(env, w["min"], w["max"])
+        else:
+            raise SystemExit(f"wrapper kind `{w['kind']}` has no Gymnasium counterpart here; cannot reproduce the run's env")
+    return env
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("policy_dir")
@@ -59,7 +86,7 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     policy = Policy(args.policy_dir)
-    env = gym.make(policy.spec["env"])
+    env = make_env(policy.spec)
     returns = []
     for e in range(args.episodes):
         obs, _ = env.reset(seed=args.seed + e)

@@ -285,6 +285,12 @@ pub trait Env: Send {
         None
     }
 
+    /// The observation normalization this environment (a wrapper in it) applies, if any: what an
+    /// exported policy must apply itself once the training-only wrapper is gone.
+    fn observation_normalization(&self) -> Option<&crate::wrappers::ObsNormStats> {
+        None
+    }
+
     /// Everything the environment's future depends on (state, parameters, RNG, episode phase, wrapper
     /// counters), for checkpoints that resume bit for bit; restore it with [`Env::restore`]. Unlike
     /// `Clone` it survives the process. Unsupported unless implemented (every built-in environment and
@@ -407,6 +413,8 @@ pub trait DynEnv: Send {
     /// Writes the current observation; `false` before the first reset.
     fn observe_into(&self, obs: &mut [f32]) -> bool;
     fn max_episode_steps(&self) -> Option<u32>;
+    /// See [`Env::observation_normalization`].
+    fn observation_normalization(&self) -> Option<&crate::wrappers::ObsNormStats>;
     /// A complete copy (state, RNG, wrapper counters): what a look-ahead shield simulates on.
     fn clone_box(&self) -> Box<dyn DynEnv>;
     /// See [`Env::snapshot`].
@@ -474,6 +482,9 @@ impl<E: Env + Clone + 'static> DynEnv for Dyn<E> {
     fn max_episode_steps(&self) -> Option<u32> {
         self.0.max_episode_steps()
     }
+    fn observation_normalization(&self) -> Option<&crate::wrappers::ObsNormStats> {
+        self.0.observation_normalization()
+    }
     fn clone_box(&self) -> Box<dyn DynEnv> {
         Box::new(self.clone())
     }
@@ -521,6 +532,9 @@ impl DynEnv for Box<dyn DynEnv> {
     }
     fn max_episode_steps(&self) -> Option<u32> {
         (**self).max_episode_steps()
+    }
+    fn observation_normalization(&self) -> Option<&crate::wrappers::ObsNormStats> {
+        (**self).observation_normalization()
     }
     fn clone_box(&self) -> Box<dyn DynEnv> {
         (**self).clone_box()

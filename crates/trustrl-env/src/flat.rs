@@ -171,6 +171,9 @@ impl Env for FlatEnv {
     fn max_episode_steps(&self) -> Option<u32> {
         self.env.max_episode_steps()
     }
+    fn observation_normalization(&self) -> Option<&crate::wrappers::ObsNormStats> {
+        self.env.observation_normalization()
+    }
     fn snapshot(&self) -> Result<Snapshot> {
         crate::to_snapshot(&(self.env.snapshot()?, &self.rng))
     }

@@ -31,7 +31,7 @@
 use crate::flat::{require_box, FlatEnv};
 use crate::registry::REGISTRY;
 use crate::vector::{VecConfig, VecEnv};
-use crate::wrappers::{ClipAction, RescaleAction};
+use crate::wrappers::{ClipAction, NormalizeObservation, RescaleAction};
 use crate::{boxed, DynEnv, EnvError, EnvSpec, Kwargs, Result, Space};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -198,6 +198,9 @@ pub struct WrapperKind {
     pub description: &'static str,
     /// Wraps `env` per the entry's options.
     pub apply: ApplyFn,
+    /// Applied while training only: its effect moves into the exported policy (observation
+    /// normalization), so evaluation and deployment run without it ([`EnvMaker::deployment`]).
+    pub training_only: bool,
 }
 
 /// Wraps an environment per a `[[env.wrappers]]` entry's options.
@@ -207,6 +210,20 @@ pub type ApplyFn = fn(&WrapperConfig, Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct NoOptions {}
+
+/// Options of `normalize_observation`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NormalizeOptions {
+    #[serde(default = "default_epsilon")]
+    epsilon: f64,
+    #[serde(default)]
+    clip: Option<f64>,
+}
+
+fn default_epsilon() -> f64 {
+    1e-8
+}
 
 /// Options of `rescale_action`.
 #[derive(Deserialize)]
@@ -222,6 +239,20 @@ fn clip_action(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv
     Ok(boxed(ClipAction::new(FlatEnv::new(env))?))
 }
 
+fn normalize_observation(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>> {
+    let o: NormalizeOptions = w.parse()?;
+    if o.clip.is_some_and(|c| c.is_nan() || c <= 0.0) {
+        return Err(EnvError::InvalidConfig(format!("clip must be > 0, got {:?}", o.clip)));
+    }
+    if env.observation_normalization().is_some() {
+        // The exported policy carries one normalization; a second would be lost.
+        return Err(EnvError::InvalidConfig(
+            "the observations are normalized already (one normalize_observation at most)".into(),
+        ));
+    }
+    Ok(boxed(NormalizeObservation::new(FlatEnv::new(env), o.epsilon, o.clip)?))
+}
+
 fn rescale_action(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>> {
     let o: RescaleOptions = w.parse()?;
     require_box(env.as_ref(), "rescale_action")?;
@@ -233,12 +264,21 @@ static BUILTIN_WRAPPERS: &[WrapperKind] = &[
         name: "clip_action",
         description: "clip continuous actions into the action space (Gymnasium's ClipAction); no options",
         apply: clip_action,
+        training_only: false,
+    },
+    WrapperKind {
+        name: "normalize_observation",
+        description: "running mean/variance observation normalization (Gymnasium's NormalizeObservation), \
+                      training only: the exported policy carries the statistics; epsilon (1e-8), clip (none)",
+        apply: normalize_observation,
+        training_only: true,
     },
     WrapperKind {
         name: "rescale_action",
         description:
             "map actions from [min, max] onto the action space (Gymnasium's RescaleAction); min, max (required)",
         apply: rescale_action,
+        training_only: false,
     },
 ];
 
@@ -345,6 +385,13 @@ impl EnvMaker {
     }
     pub fn action_space(&self) -> &Space {
         &self.action_space
+    }
+    /// The environment a trained policy is evaluated and deployed on: this spec without its
+    /// training-only wrappers (whose effect the policy carries).
+    pub fn deployment(&self) -> Result<EnvMaker> {
+        let mut config = self.config.clone();
+        config.wrappers.retain(|w| self.registry.wrapper(&w.kind).is_ok_and(|k| !k.training_only));
+        EnvMaker::new(config, self.registry.clone())
     }
     /// A fresh environment (reset it before stepping).
     pub fn make(&self) -> Result<Box<dyn DynEnv>> {

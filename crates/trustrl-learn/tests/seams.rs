@@ -52,7 +52,12 @@ fn count_steps(w: &WrapperConfig, env: Box<dyn DynEnv>) -> trustrl_env::Result<B
 
 fn registry() -> Arc<Registry> {
     let mut r = Registry::builtin();
-    r.register_wrapper(WrapperKind { name: "count_steps", description: "counts steps", apply: count_steps });
+    r.register_wrapper(WrapperKind {
+        name: "count_steps",
+        description: "counts steps",
+        apply: count_steps,
+        training_only: false,
+    });
     // An environment of our own too: CartPole with a 50-step limit under another name.
     r.register_env(EnvSpec::new("ShortCartPole-v0", Some(50), "CartPole cut at 50 steps", &[], |_, limit| {
         Ok(EnvSpec::limited(trustrl_env::classic::CartPole::new(), limit))
@@ -248,7 +253,7 @@ fn a_non_finite_observation_stops_the_run() {
         Ok(boxed(NanAfter(FlatEnv::new(env), 0)))
     }
     let mut r = Registry::builtin();
-    r.register_wrapper(WrapperKind { name: "nan_after", description: "", apply: nan_after });
+    r.register_wrapper(WrapperKind { name: "nan_after", description: "", apply: nan_after, training_only: false });
     let cfg = TrainConfig::from_toml(
         "algo = \"dqn\"\ntotal_timesteps = 1000\n[env]\nid = \"CartPole-v1\"\n[[env.wrappers]]\nkind = \"nan_after\"\n",
         &[],
@@ -290,7 +295,7 @@ fn interventions_reach_the_replay_buffer_as_the_learner_chooses() {
     use trustrl_learn::offpolicy::dqn::{Dqn, DqnConfig, DqnRun};
     use trustrl_learn::runner::Learner;
     let mut r = Registry::builtin();
-    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left });
+    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left, training_only: false });
     let mut spec = trustrl_env::EnvConfig::new("CartPole-v1");
     spec.wrappers.push(WrapperConfig { kind: "push_left".into(), options: Default::default() });
     let env = EnvMaker::new(spec, Arc::new(r)).unwrap();
@@ -321,7 +326,7 @@ fn interventions_reach_the_replay_buffer_as_the_learner_chooses() {
     }
     // Through a whole run, for PPO learning from its proposals: counted in the summary and the log.
     let mut r = Registry::builtin();
-    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left });
+    r.register_wrapper(WrapperKind { name: "push_left", description: "", apply: push_left, training_only: false });
     let cfg = TrainConfig::from_toml(
         "algo = \"ppo\"\ntotal_timesteps = 256\neval_episodes = 1\nlearn_from = \"proposed\"\n\
          [env]\nid = \"CartPole-v1\"\n[[env.wrappers]]\nkind = \"push_left\"\n\
@@ -338,5 +343,40 @@ fn interventions_reach_the_replay_buffer_as_the_learner_chooses() {
     assert!(s.interventions > 50 && s.interventions < 256, "{}", s.interventions);
     let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     assert!(metrics.lines().next().unwrap().contains(",interventions,"), "{metrics}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_training_only_normalizer_moves_into_the_exported_policy() {
+    let cfg = TrainConfig::from_toml(
+        "algo = \"dqn\"\ntotal_timesteps = 3000\neval_freq = 1000\neval_episodes = 3\n\
+         [env]\nid = \"CartPole-v1\"\nmax_episode_steps = 200\n\
+         [[env.wrappers]]\nkind = \"normalize_observation\"\nclip = 5.0\n\
+         [dqn]\nlearning_starts = 500\nbatch_size = 32\n",
+        &[],
+    )
+    .unwrap();
+    let out = dir("normalize");
+    let Outcome::Finished(s) = run(&cfg, &out, &RunOptions::default(), |_| {}).unwrap() else { panic!() };
+    let (doc, mut policy) = trustrl_learn::export::load_policy(&out).unwrap();
+    let n = &doc["observation"]["normalize"];
+    assert_eq!(n["clip"], 5.0, "the wrapper's statistics are exported: {doc}");
+    assert!(n["mean"].as_array().unwrap().iter().any(|m| m.as_f64().unwrap().abs() > 1e-6));
+    // The deployment spec keeps the time limit and drops the normalizer (the policy applies it).
+    assert_eq!(doc["env_spec"]["max_episode_steps"], 200);
+    assert!(doc["env_spec"].get("wrappers").is_none(), "{doc}");
+    let spec = trustrl_learn::export::env_spec(&out.join("policy.json"), &doc).unwrap();
+    let deployed = EnvMaker::builtin(spec).unwrap();
+    let (mean, _, _) = trustrl_learn::policy::evaluate(&mut policy, &deployed, 3, cfg.seed + 1_000_000).unwrap();
+    assert_eq!(mean.to_bits(), s.eval_mean_return.to_bits(), "the exported policy is what was evaluated");
+    // PPO over several copies would normalize each on its own statistics: refused.
+    let ppo = TrainConfig::from_toml(
+        "algo = \"ppo\"\ntotal_timesteps = 256\n[env]\nid = \"CartPole-v1\"\n\
+         [[env.wrappers]]\nkind = \"normalize_observation\"\n[ppo]\nn_envs = 2\nn_steps = 64\nbatch_size = 64\n",
+        &[],
+    )
+    .unwrap();
+    let e = run(&ppo, &dir("normalize-ppo"), &RunOptions::default(), |_| {}).unwrap_err();
+    assert!(e.to_string().contains("ppo.normalize_obs"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }

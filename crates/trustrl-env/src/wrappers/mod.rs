@@ -90,6 +90,9 @@ pub trait Wrapper: Send {
     fn wrapped_sample_action(&mut self) -> ActOf<Self> {
         self.inner_mut().sample_action()
     }
+    fn wrapped_observation_normalization(&self) -> Option<&ObsNormStats> {
+        self.inner().observation_normalization()
+    }
     /// A wrapper with state of its own (counters, statistics) must include it here and in
     /// [`Wrapper::on_restore`], or resumed runs diverge.
     fn on_snapshot(&self) -> Result<Snapshot> {
@@ -152,6 +155,9 @@ impl<W: Wrapper> Env for W {
     }
     fn max_episode_steps(&self) -> Option<u32> {
         self.wrapped_max_episode_steps()
+    }
+    fn observation_normalization(&self) -> Option<&ObsNormStats> {
+        self.wrapped_observation_normalization()
     }
     fn snapshot(&self) -> Result<Snapshot> {
         self.on_snapshot()

@@ -155,6 +155,9 @@ where
         self.stats.normalize(o.as_mut());
         Some(o)
     }
+    fn wrapped_observation_normalization(&self) -> Option<&ObsNormStats> {
+        Some(&self.stats)
+    }
     fn on_snapshot(&self) -> Result<Snapshot> {
         to_snapshot(&(self.env.snapshot()?, &self.stats.rms, &self.update))
     }

@@ -15,7 +15,8 @@ pub mod replay;
 use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv, VecSnapshot};
-use trustrl_env::{ActionRef, EnvMaker, Info, Intervention, Space};
+use trustrl_env::wrappers::ObsNormStats;
+use trustrl_env::{ActionRef, DynEnv, EnvMaker, Info, Intervention, Space};
 
 /// Which action a learner learns from when a safety layer (shield, overseer) replaced its
 /// proposal: the `executed` one (with the environment's reward), or its own `proposed` one, charged
@@ -231,6 +232,11 @@ impl Stepper {
     }
     pub fn take_finished(&mut self) -> Finished {
         self.book.take_finished()
+    }
+    /// The observation normalization copy 0's environment applies (a training-only wrapper's
+    /// statistics, which the deployed policy takes over).
+    pub fn observation_normalization(&mut self) -> Result<Option<ObsNormStats>, LearnError> {
+        Ok(self.venv.with_env_mut(0, |e| e.observation_normalization().cloned())?)
     }
     /// The intervention that replaced copy `i`'s proposal on the last step, if one did.
     pub fn replaced(&self, i: usize) -> Option<&Intervention> {

@@ -367,10 +367,23 @@ pub fn run(
     progress: impl FnMut(&Progress),
 ) -> Result<Outcome, LearnError> {
     cfg.validate()?;
-    let env =
-        EnvMaker::new(cfg.env.clone(), opts.registry.clone()).map_err(|e| LearnError::Config(format!("env: {e}")))?;
+    let env_error = |e| LearnError::Config(format!("env: {e}"));
+    let env = EnvMaker::new(cfg.env.clone(), opts.registry.clone()).map_err(env_error)?;
+    // Evaluation and export see the environment the policy is deployed on.
+    let deployment = env.deployment().map_err(env_error)?;
     let mut learner = algos::build(cfg, &env)?;
-    drive(cfg, &env, out, opts, learner.as_mut(), progress)
+    drive(cfg, &deployment, out, opts, learner.as_mut(), progress)
+}
+
+/// The learner's deterministic policy as deployed: with the observation normalization of a
+/// training-only wrapper taken over (evaluation then runs without the wrapper).
+fn deployed(learner: &mut dyn Learner) -> Result<Greedy<'_>, LearnError> {
+    let normalization = learner.stepper_mut().observation_normalization()?;
+    let mut greedy = learner.greedy();
+    if let (Some(n), Greedy::Policy(p)) = (normalization, &mut greedy) {
+        p.normalize = Some(n);
+    }
+    Ok(greedy)
 }
 
 fn csv(values: &[&dyn std::fmt::Display]) -> String {
@@ -389,7 +402,7 @@ fn header(learner: &dyn Learner) -> String {
 
 fn drive(
     cfg: &TrainConfig,
-    env: &EnvMaker,
+    deployment: &EnvMaker,
     out: &Path,
     opts: &RunOptions,
     learner: &mut dyn Learner,
@@ -493,12 +506,13 @@ fn drive(
             });
         }
         if due(cfg.eval_freq, before, now) {
-            let mut greedy = learner.greedy();
-            let (m, s, c) = greedy.evaluate(env, cfg.eval_episodes, periodic_seed)?;
+            let feasible_limit = learner.constraint().map(|(limit, _)| limit);
+            let mut greedy = deployed(learner)?;
+            let (m, s, c) = greedy.evaluate(deployment, cfg.eval_episodes, periodic_seed)?;
             evals.line(&csv(&[&now, &m, &s, &c]));
             // A policy is kept only on a finite score (a NaN one would never be beaten).
             if let (true, Greedy::Policy(p), true) = (cfg.keep_best, &greedy, m.is_finite() && c.is_finite()) {
-                let feasible = learner.constraint().is_none_or(|(limit, _)| c <= limit);
+                let feasible = feasible_limit.is_none_or(|limit| c <= limit);
                 let finite = p.net.params.iter().all(|v| v.is_finite())
                     && p.normalize.as_ref().is_none_or(|n| n.rms.mean.iter().chain(&n.rms.var).all(|v| v.is_finite()));
                 if replaces_best(m, c, feasible, st.best.as_ref()) && finite {
@@ -523,20 +537,20 @@ fn drive(
     }
     let train_s = elapsed(&st);
     save(learner, &mut st, &mut metrics, &mut evals)?;
-    let mut greedy = learner.greedy();
+    let (env_steps, constraint) = (learner.timesteps(), learner.constraint());
+    let book = learner.stepper().book.clone();
+    let mut greedy = deployed(learner)?;
     let (mut best_policy_timesteps, mut final_policy_eval_mean_return) = (None, None);
     if let (Some(best), Greedy::Policy(p)) = (&st.best, &mut greedy) {
-        final_policy_eval_mean_return = Some(evaluate(p, env, cfg.eval_episodes, eval_seed)?.0);
+        final_policy_eval_mean_return = Some(evaluate(p, deployment, cfg.eval_episodes, eval_seed)?.0);
         best_policy_timesteps = Some(best.timesteps);
         p.net.params.clone_from(&best.params);
         p.normalize.clone_from(&best.normalize);
     }
     if let Greedy::Policy(p) = &greedy {
-        export::write_policy(out, &cfg.env, &p.net, &p.head, p.normalize.as_ref())?;
+        export::write_policy(out, deployment.config(), &p.net, &p.head, p.normalize.as_ref())?;
     }
-    let (mean, std, cost) = greedy.evaluate(env, cfg.eval_episodes, eval_seed)?;
-    let env_steps = learner.timesteps();
-    let book = &learner.stepper().book;
+    let (mean, std, cost) = greedy.evaluate(deployment, cfg.eval_episodes, eval_seed)?;
     let summary = Summary {
         env: cfg.env.to_string(),
         algo: toml::Value::try_from(cfg.algo).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
@@ -557,8 +571,8 @@ fn drive(
         training_cost: Some(book.training_cost),
         catastrophes: book.catastrophes,
         interventions: book.interventions,
-        cost_limit: learner.constraint().map(|c| c.0),
-        lambda: learner.constraint().map(|c| c.1),
+        cost_limit: constraint.map(|c| c.0),
+        lambda: constraint.map(|c| c.1),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| LearnError::Io(e.to_string()))?;
     crate::files::write_atomic(&out.join("summary.json"), json.as_bytes())?;
