@@ -329,6 +329,12 @@ fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
     assert!(json["statistics"]["configs"][0]["final_return"]["ci"].is_null(), "{json}");
     let o = trustrl(&["study", &ppo, "--bootstrap-reps", "0", "--out", out.to_str().unwrap()]);
     assert_eq!(o.code, 2, "{}", o.stderr);
+    // Without --reuse, earlier runs are not trained over.
+    let before = std::fs::read(out.join("ppo-scp-s0/metrics.csv")).unwrap();
+    let o = trustrl(&["study", &ppo, "--seeds", "1", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    assert!(o.stderr.contains("--reuse") && o.stderr.contains("--force"), "{}", o.stderr);
+    assert_eq!(std::fs::read(out.join("ppo-scp-s0/metrics.csv")).unwrap(), before);
     // The cost panel's limit line comes from the constrained run's summary.
     let png = dir.join("curves.png");
     let o = trustrl(&["plot", out.join("ppo_lag-scp-s0").to_str().unwrap(), "--out", png.to_str().unwrap()]);

@@ -38,6 +38,10 @@ pub struct Args {
     /// Reuse run folders that already hold a summary.json instead of training them again.
     #[arg(long)]
     reuse: bool,
+    /// Replace runs already in the study folder (without it, a study refuses to train into a
+    /// run folder that holds an earlier run; --reuse keeps the finished ones instead).
+    #[arg(long)]
+    force: bool,
     /// Bootstrap resamples per confidence interval of the interquartile means and probabilities of
     /// improvement.
     #[arg(long, default_value_t = DEFAULT_REPS)]
@@ -86,11 +90,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                 if a.reuse && dir.join("summary.json").exists() {
                     continue;
                 }
-                match trustrl_learn::runner::train(cfg, dir, |_| {}) {
-                    Ok(sm) => eprintln!(
+                let opts = trustrl_learn::runner::RunOptions { force: a.force, ..Default::default() };
+                match trustrl_learn::runner::run(cfg, dir, &opts, |_| {}) {
+                    Ok(trustrl_learn::runner::Outcome::Finished(sm)) => eprintln!(
                         "{name} seed {seed}: eval return {:.2}, cost {:.1}; {:.0} s",
                         sm.eval_mean_return, sm.eval_mean_cost, sm.wall_clock_s
                     ),
+                    Ok(trustrl_learn::runner::Outcome::Stopped { .. }) => {}
                     Err(e) => {
                         failures.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{name} seed {seed}: {e}"))
                     }
@@ -100,7 +106,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     });
     let failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
     if !failures.is_empty() {
-        anyhow::bail!("{} run(s) failed: {}", failures.len(), failures.join("; "));
+        let hint = if failures.iter().any(|f| f.contains("already holds files")) {
+            " (a study folder with earlier runs: --reuse keeps the finished ones, --force replaces them)"
+        } else {
+            ""
+        };
+        anyhow::bail!("{} run(s) failed: {}{hint}", failures.len(), failures.join("; "));
     }
     let mut results: Vec<RunResult> =
         grid.iter().map(|(name, seed, _, dir)| analyze(dir, name, *seed, a.cost_limit)).collect::<Result<_, _>>()?;

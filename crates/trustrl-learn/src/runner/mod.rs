@@ -298,6 +298,9 @@ fn looks_like_a_run(out: &Path) -> bool {
 /// Makes `out` ready for a fresh run: created if missing; refused if it holds anything, unless
 /// `force` and it holds an earlier run and nothing else: then that run's files are removed.
 fn prepare_fresh(out: &Path, force: bool) -> Result<(), LearnError> {
+    if out.exists() && !out.is_dir() {
+        return Err(LearnError::RunFolder(format!("{} is a file, not a run folder", out.display())));
+    }
     let entries: Vec<String> = match std::fs::read_dir(out) {
         Ok(rd) => rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
