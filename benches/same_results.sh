@@ -11,9 +11,9 @@ shift || true
 configs=("$@")
 [ ${#configs[@]} -eq 0 ] && configs=(configs/*.toml)
 scratch=$(mktemp -d)
-trap 'git worktree remove --force "$scratch/base" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
-git worktree add --detach "$scratch/base" "$base" >/dev/null
-(cd "$scratch/base" && cargo build --release -q -p trustrl-cli)
+trap 'git worktree remove --force "$scratch/src" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
+git worktree add --detach "$scratch/src" "$base" >/dev/null
+(cd "$scratch/src" && cargo build --release -q -p trustrl-cli)
 cargo build --release -q -p trustrl-cli
 for c in "${configs[@]}"; do
   n=$(basename "$c" .toml)
@@ -31,12 +31,12 @@ PY
 )
   for side in base new; do
     bin=target/release/trustrl
-    [ $side = base ] && bin="$scratch/base/target/release/trustrl"
-    "$bin" train "$c" --out "$scratch/$side/$n" --set total_timesteps="$steps" --set eval_freq=4000 \
+    [ $side = base ] && bin="$scratch/src/target/release/trustrl"
+    "$bin" train "$c" --out "$scratch/out/$side/$n" --set total_timesteps="$steps" --set eval_freq=4000 \
       --set checkpoint_freq=0 >/dev/null 2>&1
   done
 done
-python3 - "$scratch" <<'PY'
+python3 - "$scratch/out" <<'PY'
 import csv, os, sys
 root = sys.argv[1]
 differing = 0

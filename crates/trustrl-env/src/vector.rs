@@ -74,6 +74,8 @@ struct Out {
     terminated: Vec<bool>,
     truncated: Vec<bool>,
     infos: Vec<Info>,
+    /// The action mask of each copy's current observation (from its reset after an autoreset).
+    obs_masks: Vec<Option<u64>>,
 }
 
 impl Out {
@@ -88,6 +90,7 @@ impl Out {
             terminated: vec![false; n],
             truncated: vec![false; n],
             infos: vec![Info::default(); n],
+            obs_masks: vec![None; n],
         }
     }
     /// Copies this chunk's outputs into `dst` at copy offset `at`.
@@ -103,6 +106,7 @@ impl Out {
         dst.terminated[at..at + n].copy_from_slice(&self.terminated);
         dst.truncated[at..at + n].copy_from_slice(&self.truncated);
         dst.infos[at..at + n].copy_from_slice(&self.infos);
+        dst.obs_masks[at..at + n].copy_from_slice(&self.obs_masks);
     }
 }
 
@@ -339,10 +343,12 @@ impl<E: DynEnv> Chunk<E> {
                     self.policy_rngs[j] = EnvRng::seed_from_u64(policy_seed(s));
                 }
                 out.infos[j] = env.reset_into(seed, obs).map_err(wrap)?;
+                out.obs_masks[j] = out.infos[j].action_mask;
                 true
             }
             _ if self.needs_reset[j] => {
                 out.infos[j] = env.reset_into(None, obs).map_err(wrap)?;
+                out.obs_masks[j] = out.infos[j].action_mask;
                 out.autoreset[j] = true;
                 true
             }
@@ -366,13 +372,14 @@ impl<E: DynEnv> Chunk<E> {
         out.terminated[j] = t.terminated;
         out.truncated[j] = t.truncated;
         out.infos[j] = t.info;
+        out.obs_masks[j] = t.info.action_mask;
         if t.terminated || t.truncated {
             match mode {
                 Autoreset::NextStep => self.needs_reset[j] = true,
                 Autoreset::SameStep => {
                     out.final_obs[j * d..(j + 1) * d].copy_from_slice(obs);
                     out.has_final[j] = true;
-                    env.reset_into(None, obs).map_err(wrap)?;
+                    out.obs_masks[j] = env.reset_into(None, obs).map_err(wrap)?.action_mask;
                 }
             }
         }
@@ -482,6 +489,7 @@ impl<E: DynEnv> Chunk<E> {
             out.autoreset[j] = b.autoreset[last];
             out.has_final[j] = false;
             out.infos[j] = Info::default();
+            out.obs_masks[j] = None;
         }
         Ok(())
     }
@@ -912,6 +920,12 @@ impl<E: DynEnv + 'static> VecEnv<E> {
     pub fn infos(&self) -> &[Info] {
         &self.out.infos
     }
+    /// The action mask (bit `a` set: action `a` allowed) of each copy's current observation, where
+    /// its environment gives one: after a same-step autoreset, the new episode's (which `infos()`,
+    /// describing the step, does not hold). Not tracked by [`VecEnv::rollout`].
+    pub fn obs_masks(&self) -> &[Option<u64>] {
+        &self.out.obs_masks
+    }
     /// Under [`Autoreset::NextStep`]: which copies were reset (not stepped) by the last call.
     pub fn autoreset(&self) -> &[bool] {
         &self.out.autoreset
@@ -937,6 +951,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             policy_rngs: Vec::with_capacity(self.n),
             obs: self.out.obs.clone(),
             was_reset: self.was_reset,
+            obs_masks: self.out.obs_masks.clone(),
         };
         let mut add = |c: &Chunk<E>| -> Result<()> {
             for e in &c.envs {
@@ -975,6 +990,10 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             c.needs_reset.copy_from_slice(&s.needs_reset[r.clone()]);
             c.policy_rngs.clone_from_slice(&s.policy_rngs[r.clone()]);
             out.obs.copy_from_slice(&s.obs[r.start * d..r.end * d]);
+            match s.obs_masks.get(r.clone()) {
+                Some(m) => out.obs_masks.copy_from_slice(m),
+                None => out.obs_masks.fill(None),
+            }
             Ok(())
         };
         load(&mut self.local, &mut self.local_out)?;
@@ -984,6 +1003,10 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             load(&mut st.chunk, &mut st.out)?;
         }
         self.out.obs.copy_from_slice(&s.obs);
+        match s.obs_masks.len() == self.n {
+            true => self.out.obs_masks.copy_from_slice(&s.obs_masks),
+            false => self.out.obs_masks.fill(None),
+        }
         self.was_reset = s.was_reset;
         Ok(())
     }
@@ -1015,6 +1038,9 @@ pub struct VecSnapshot {
     pub policy_rngs: Vec<EnvRng>,
     pub obs: Vec<f32>,
     pub was_reset: bool,
+    /// See [`VecEnv::obs_masks`] (empty in snapshots that predate it: no masks).
+    #[serde(default)]
+    pub obs_masks: Vec<Option<u64>>,
 }
 
 /// Contiguous ranges of copies, one per thread, sizes differing by at most one.

@@ -380,3 +380,36 @@ fn a_training_only_normalizer_moves_into_the_exported_policy() {
     assert!(e.to_string().contains("ppo.normalize_obs"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn action_masks_reach_the_rollout_and_the_replay_buffer() {
+    use trustrl_env::toy_text::{TabularModel, TaxiModel};
+    use trustrl_learn::offpolicy::dqn::{Dqn, DqnConfig, DqnRun};
+    use trustrl_learn::onpolicy::ppo::{Ppo, PpoConfig, PpoRun};
+    use trustrl_learn::runner::Learner;
+    let taxi = EnvMaker::builtin("Taxi-v4".into()).unwrap();
+    let mask = |s: f32| TaxiModel { is_rainy: false }.action_mask(s as usize).unwrap();
+    // PPO: each row's mask is its observation's, episode starts after an autoreset included
+    // (200-step episodes: 4 copies × 128 steps cross none; 2 × 256 cross one each).
+    let cfg = PpoConfig { n_envs: 2, n_steps: 256, batch_size: 64, n_epochs: 1, ..PpoConfig::default() };
+    let mut run = PpoRun::new(Ppo::new(cfg, 1, 6, 0).unwrap(), &taxi, 512, 0).unwrap();
+    run.advance().unwrap();
+    let (obs, masks) = run.rollout_masks();
+    assert_eq!(masks.len(), 512);
+    for (o, m) in obs.iter().zip(masks) {
+        assert_eq!(*m, mask(*o), "state {o}");
+    }
+    // DQN: each transition keeps its next observation's mask.
+    let cfg = DqnConfig { learning_starts: 10_000, ..DqnConfig::default() };
+    let mut run = DqnRun::new(Dqn::new(cfg, 1, 6, 0).unwrap(), &taxi, 300, 0).unwrap();
+    while !run.finished() {
+        run.advance().unwrap();
+    }
+    let buf = run.replay();
+    let idx: Vec<usize> = (0..buf.len()).collect();
+    let (mut o, mut a, mut n) = (vec![0.0; idx.len()], vec![0.0; idx.len()], vec![0.0; idx.len()]);
+    buf.gather(&idx, &mut o, &mut a, &mut n);
+    for (k, next) in n.iter().enumerate() {
+        assert_eq!(buf.flags(k).next_mask, Some(mask(*next)), "transition {k}");
+    }
+}

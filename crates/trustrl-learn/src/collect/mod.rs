@@ -39,14 +39,18 @@ pub struct Flags {
     pub intervened: bool,
     /// The step was a catastrophe ([`Info::catastrophe`]).
     pub catastrophe: bool,
+    /// The action mask of the next observation (bit `a`: action `a` allowed), where the
+    /// environment gives one: what a masked target takes its maximum over.
+    pub next_mask: Option<u64>,
 }
 
 impl Flags {
+    /// The boolean flags as bits (the mask is stored apart).
     pub fn bits(self) -> u8 {
         self.terminated as u8 | (self.intervened as u8) << 1 | (self.catastrophe as u8) << 2
     }
-    pub fn from_bits(b: u8) -> Self {
-        Flags { terminated: b & 1 != 0, intervened: b & 2 != 0, catastrophe: b & 4 != 0 }
+    pub fn from_bits(b: u8, next_mask: Option<u64>) -> Self {
+        Flags { terminated: b & 1 != 0, intervened: b & 2 != 0, catastrophe: b & 4 != 0, next_mask }
     }
 }
 
@@ -249,7 +253,14 @@ impl Stepper {
             terminated: self.venv.terminated()[i],
             intervened: self.replaced(i).is_some(),
             catastrophe: info.catastrophe,
+            // The step's info describes the observation it led to (the final one at an episode end).
+            next_mask: info.action_mask,
         }
+    }
+    /// The action mask of each copy's current observation (the one the policy acts on next),
+    /// where the environment gives one.
+    pub fn masks(&self) -> &[Option<u64>] {
+        self.venv.obs_masks()
     }
     /// The executed action to learn from instead of the proposal, where [`Stepper::learn_from`]
     /// asks for it and a layer replaced the proposal.

@@ -23,8 +23,9 @@ pub struct ReplayBuffer {
     actions: Vec<f32>,
     rewards: Vec<f32>,
     costs: Vec<f32>,
-    /// [`Flags`] as bits.
+    /// [`Flags`] as bits, and the next observation's action mask (all ones: none given).
     flags: Vec<u8>,
+    next_masks: Vec<u64>,
 }
 
 impl ReplayBuffer {
@@ -46,6 +47,7 @@ impl ReplayBuffer {
             rewards: floats(1, "rewards")?,
             costs: floats(1, "costs")?,
             flags: try_vec(capacity, 0, &what("flags"))?,
+            next_masks: try_vec(capacity, u64::MAX, &what("action masks"))?,
         })
     }
     pub fn len(&self) -> usize {
@@ -66,6 +68,7 @@ impl ReplayBuffer {
         self.rewards[i] = reward;
         self.costs[i] = cost;
         self.flags[i] = flags.bits();
+        self.next_masks[i] = flags.next_mask.unwrap_or(u64::MAX);
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -86,12 +89,13 @@ impl ReplayBuffer {
     }
     /// Reward and termination flag of transition `k`.
     pub fn reward_terminated(&self, k: usize) -> (f32, bool) {
-        (self.rewards[k], Flags::from_bits(self.flags[k]).terminated)
+        (self.rewards[k], self.flags(k).terminated)
     }
 
     /// The records of transition `k`.
     pub fn flags(&self, k: usize) -> Flags {
-        Flags::from_bits(self.flags[k])
+        let mask = self.next_masks[k];
+        Flags::from_bits(self.flags[k], (mask != u64::MAX).then_some(mask))
     }
 
     /// Cost of transition `k`.
@@ -108,6 +112,11 @@ impl ReplayBuffer {
         ck.put_f32(&format!("{name}.costs"), &self.costs);
         // Under the old name: a checkpoint from before the other flags reads as terminated-only.
         ck.put(&format!("{name}.terminated"), Array::U8(self.flags.clone()));
+        // Only where some transition has a mask: checkpoints of unmasked runs stay as they were.
+        if self.next_masks.iter().any(|&m| m != u64::MAX) {
+            let halves = self.next_masks.iter().flat_map(|&m| [m as u32, (m >> 32) as u32]).collect();
+            ck.put(&format!("{name}.next_masks"), Array::U32(halves));
+        }
         ck.put(&format!("{name}.len_next"), Array::U32(vec![self.len as u32, self.next as u32]));
     }
     /// Restores what [`ReplayBuffer::save`] wrote into a buffer of the same shape.
@@ -121,6 +130,14 @@ impl ReplayBuffer {
         match (term.len() == self.capacity, ck.u32(&format!("{name}.len_next"))?) {
             (true, &[len, next]) if (len as usize) <= self.capacity && (next as usize) < self.capacity => {
                 self.flags.copy_from_slice(term);
+                match ck.u32(&format!("{name}.next_masks")) {
+                    Ok(h) if h.len() == 2 * self.capacity => {
+                        for (m, p) in self.next_masks.iter_mut().zip(h.chunks_exact(2)) {
+                            *m = p[0] as u64 | (p[1] as u64) << 32;
+                        }
+                    }
+                    _ => self.next_masks.fill(u64::MAX),
+                }
                 (self.len, self.next) = (len as usize, next as usize);
                 Ok(())
             }

@@ -690,6 +690,8 @@ struct RolloutBuffers {
     cost_adv: Vec<f32>,
     cost_ret: Vec<f32>,
     disc_ret_f32: Vec<f32>,
+    /// The action mask of each row's observation (all ones: none given), for masked updates.
+    masks: Vec<u64>,
     /// This step's network outputs and (categorical) log-probabilities, a row per copy.
     step_out: Vec<f32>,
     step_lp: Vec<f32>,
@@ -746,6 +748,7 @@ impl PpoRun {
             values: f32s(m, "the rollout")?,
             rewards: f32s(m, "the rollout")?,
             dones: crate::alloc::try_vec(m, false, "the rollout")?,
+            masks: crate::alloc::try_vec(m, u64::MAX, "the rollout")?,
             adv: f32s(m, "the rollout")?,
             ret: f32s(m, "the rollout")?,
             costs: f32s(mc, "the rollout")?,
@@ -787,6 +790,11 @@ impl PpoRun {
     /// The training episodes so far.
     pub fn book(&self) -> &crate::collect::EpisodeBook {
         &self.stepper.book
+    }
+    /// The last rollout's observations and their action masks (all ones where the environment
+    /// gives none), `n_steps × n_envs` rows, step-major.
+    pub fn rollout_masks(&self) -> (&[f32], &[u64]) {
+        (&self.buf.obs, &self.buf.masks)
     }
 
     /// Writes the run (agent included) into `ck`.
@@ -841,6 +849,9 @@ impl PpoRun {
             _ => 0.0,
         };
         for t in 0..t_max {
+            for (mask, m) in b.masks[t * n..(t + 1) * n].iter_mut().zip(venv.masks()) {
+                *mask = m.unwrap_or(u64::MAX);
+            }
             let rows = &mut b.obs[t * n * d..(t + 1) * n * d];
             rows.copy_from_slice(&self.cur);
             let logits = agent.actor.forward(&mut b.ws_a, rows)?;
