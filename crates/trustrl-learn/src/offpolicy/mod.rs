@@ -223,6 +223,17 @@ impl Collector {
     }
 }
 
+/// The first non-finite parameter of an actor, its critics and the `extra` networks, by name
+/// (the divergence guard of SAC and TD3).
+pub(crate) fn nonfinite_actor_critics<'a>(
+    actor: &'a [f32],
+    critics: &'a [Critic],
+    extra: impl IntoIterator<Item = (&'static str, &'a [f32])>,
+) -> Option<&'static str> {
+    let critics = critics.iter().map(|c| ("critic parameters", &c.net.params[..]));
+    crate::runner::nonfinite(std::iter::once(("actor parameters", actor)).chain(critics).chain(extra))
+}
+
 /// One Q-network `Q(s, a)` with its Polyak target, its Adam and its scratch memory: the unit that
 /// SAC and TD3 keep two of (and DDPG one), and that runs on a thread of its own when `threads = 2`.
 pub struct Critic {

@@ -27,7 +27,7 @@ use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{SquashedGaussian, SquashedSample};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{forward_learner, free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
+use crate::runner::{forward_learner, free, guarded, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -555,9 +555,8 @@ impl Learner for SacRun {
     }
     fn nonfinite_parameter(&self) -> Option<&'static str> {
         let a = &self.agent;
-        let critics = a.critics.iter().map(|c| ("critic parameters", &c.net.params[..]));
         let cost = a.cost.iter().map(|c| ("cost critic parameters", &c.critic.net.params[..]));
-        nonfinite(std::iter::once(("actor parameters", &a.actor.params[..])).chain(critics).chain(cost))
+        crate::offpolicy::nonfinite_actor_critics(&a.actor.params, &a.critics, cost)
     }
     fn constraint(&self) -> Option<(f64, f64)> {
         self.agent.cost.as_ref().map(|c| (c.multiplier.cost_limit(), c.multiplier.lambda()))

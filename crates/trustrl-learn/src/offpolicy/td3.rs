@@ -18,7 +18,7 @@ use crate::collect::Finished;
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, UNIT, UNIT_POSITIVE};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic, Noise, NoiseKind};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
-use crate::runner::{forward_learner, free, guarded, nonfinite, tanh_policy, Column, Greedy, Learner, Report};
+use crate::runner::{forward_learner, free, guarded, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -478,8 +478,6 @@ impl Learner for Td3Run {
         tanh_policy(self.agent.actor.clone(), &self.collector.scale)
     }
     fn nonfinite_parameter(&self) -> Option<&'static str> {
-        let a = &self.agent;
-        let critics = a.critics.iter().map(|c| ("critic parameters", &c.net.params[..]));
-        nonfinite(std::iter::once(("actor parameters", &a.actor.params[..])).chain(critics))
+        crate::offpolicy::nonfinite_actor_critics(&self.agent.actor.params, &self.agent.critics, [])
     }
 }
