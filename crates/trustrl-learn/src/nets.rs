@@ -23,6 +23,16 @@ pub fn tanh_orthogonal<R: Rng + ?Sized>(
     Ok(net)
 }
 
+/// The larger of two gradient norms, NaN winning (a non-finite gradient must reach the divergence
+/// guard, where `f64::max` would drop it).
+pub fn worst_norm(so_far: f64, norm: f64) -> f64 {
+    if norm.is_nan() || norm > so_far {
+        norm
+    } else {
+        so_far
+    }
+}
+
 /// `input → hidden… → output` with ReLU hidden layers and PyTorch's default initialization (SB3's
 /// DQN and off-policy actor-critic nets).
 pub fn relu_default<R: Rng + ?Sized>(

@@ -137,6 +137,8 @@ pub struct DqnStats {
     pub loss: f64,
     pub q_mean: f64,
     pub epsilon: f64,
+    /// The largest gradient norm (before clipping) of the phase's gradient steps.
+    pub grad_norm: f64,
     /// The episodes that ended since the last training phase.
     pub episodes: Finished,
     pub gradient_steps: usize,
@@ -359,7 +361,7 @@ impl DqnRun {
         agent.adam.lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
         let (buf, s) = (&self.buf, &mut self.s);
         let t_update = std::time::Instant::now();
-        let (mut loss_sum, mut q_sum) = (0.0f64, 0.0f64);
+        let (mut loss_sum, mut q_sum, mut grad_norm) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..c.gradient_steps {
             buf.sample(&mut self.rng, &mut s.idx);
             buf.gather(&s.idx, &mut s.mb_obs, &mut s.mb_act, &mut s.mb_next);
@@ -383,7 +385,7 @@ impl DqnRun {
                 s.dq[j * na + a] = diff.clamp(-1.0, 1.0) / b as f32;
             }
             agent.q.backward(&mut s.ws_q, &s.dq, Some(&mut s.grads), None)?;
-            clip_grad_norm(&mut s.grads, c.max_grad_norm);
+            grad_norm = crate::nets::worst_norm(grad_norm, clip_grad_norm(&mut s.grads, c.max_grad_norm));
             agent.adam.step(&mut agent.q.params, &s.grads);
         }
         let steps = c.gradient_steps.max(1) as f64;
@@ -392,6 +394,7 @@ impl DqnRun {
             loss: loss_sum / steps / b as f64,
             q_mean: q_sum / steps / b as f64,
             epsilon: eps,
+            grad_norm,
             episodes: self.stepper.take_finished(),
             gradient_steps: c.gradient_steps,
             update_seconds: t_update.elapsed().as_secs_f64(),
@@ -405,13 +408,13 @@ impl DqnRun {
 impl Learner for DqnRun {
     forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
-        const C: &[Column] = &[guarded("loss"), guarded("q_mean"), free("epsilon")];
+        const C: &[Column] = &[guarded("loss"), guarded("q_mean"), free("epsilon"), guarded("grad_norm")];
         C
     }
     fn advance(&mut self) -> Result<Option<Report>, LearnError> {
         Ok(self.iterate()?.map(|s| Report {
             episodes: s.episodes,
-            values: vec![s.loss, s.q_mean, s.epsilon],
+            values: vec![s.loss, s.q_mean, s.epsilon, s.grad_norm],
             gradient_steps: s.gradient_steps,
             update_seconds: s.update_seconds,
             update_flops: s.update_flops,

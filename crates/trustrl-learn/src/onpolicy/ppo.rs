@@ -291,6 +291,8 @@ pub struct PpoStats {
     pub value_loss: f64,
     pub entropy: f64,
     pub approx_kl: f64,
+    /// The largest global gradient norm (before clipping) of the iteration's minibatches.
+    pub grad_norm: f64,
     pub clip_frac: f64,
     pub explained_variance: f64,
     /// Mean return of the episodes finished in this rollout (NaN if none).
@@ -587,6 +589,7 @@ impl Ppo {
                     + trustrl_nn::grad_norm(&g_critic).powi(2)
                     + trustrl_nn::grad_norm(&g_log_std).powi(2))
                 .sqrt();
+                s.grad_norm = crate::nets::worst_norm(s.grad_norm, norm);
                 if norm > c.max_grad_norm {
                     let f = (c.max_grad_norm / (norm + 1e-6)) as f32;
                     g_actor.iter_mut().chain(g_critic.iter_mut()).chain(g_log_std.iter_mut()).for_each(|g| *g *= f);
@@ -1050,6 +1053,7 @@ impl Learner for PpoRun {
             free("explained_variance"),
             free("lambda"),
             free("cost_value_loss"),
+            guarded("grad_norm"),
         ];
         C
     }
@@ -1074,6 +1078,7 @@ impl Learner for PpoRun {
                 s.explained_variance,
                 s.lambda,
                 s.cost_value_loss,
+                s.grad_norm,
             ],
             gradient_steps: s.gradient_steps,
             update_seconds: s.update_seconds,

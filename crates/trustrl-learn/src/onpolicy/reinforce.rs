@@ -90,6 +90,8 @@ pub struct ReinforceStats {
     pub episodes: Finished,
     pub baseline_loss: f64,
     pub entropy: f64,
+    /// The policy's and the baseline's gradient norms before clipping, the larger.
+    pub grad_norm: f64,
 }
 
 impl Reinforce {
@@ -300,13 +302,13 @@ impl ReinforceRun {
         }
         let mut g_pi = vec![0.0f32; agent.policy.num_params()];
         agent.policy.backward(&mut self.ws_pi, &dlogits, Some(&mut g_pi), None)?;
-        clip_grad_norm(&mut g_pi, c.max_grad_norm);
+        let norm_pi = clip_grad_norm(&mut g_pi, c.max_grad_norm);
         agent.opt_pi.step(&mut agent.policy.params, &g_pi);
         let dv: Vec<f32> = values.iter().zip(&b_ret).map(|(v, g)| 2.0 * (v - g) / n as f32).collect();
         let vloss = values.iter().zip(&b_ret).map(|(v, g)| ((v - g) as f64).powi(2)).sum::<f64>() / n as f64;
         let mut g_v = vec![0.0f32; agent.baseline.num_params()];
         agent.baseline.backward(&mut self.ws_v, &dv, Some(&mut g_v), None)?;
-        clip_grad_norm(&mut g_v, c.max_grad_norm);
+        let grad_norm = crate::nets::worst_norm(norm_pi, clip_grad_norm(&mut g_v, c.max_grad_norm));
         agent.opt_v.step(&mut agent.baseline.params, &g_v);
         self.updates += 1;
         Ok(ReinforceStats {
@@ -315,20 +317,21 @@ impl ReinforceRun {
             episodes: self.stepper.take_finished(),
             baseline_loss: vloss,
             entropy: ent / n as f64,
+            grad_norm,
         })
     }
 }
 impl Learner for ReinforceRun {
     forward_learner!(stepper);
     fn columns(&self) -> &'static [Column] {
-        const C: &[Column] = &[free("update"), guarded("baseline_loss"), guarded("entropy")];
+        const C: &[Column] = &[free("update"), guarded("baseline_loss"), guarded("entropy"), guarded("grad_norm")];
         C
     }
     fn advance(&mut self) -> Result<Option<Report>, LearnError> {
         let s = self.iterate()?;
         Ok(Some(Report {
             episodes: s.episodes,
-            values: vec![s.updates as f64, s.baseline_loss, s.entropy],
+            values: vec![s.updates as f64, s.baseline_loss, s.entropy, s.grad_norm],
             gradient_steps: 1,
             update_seconds: 0.0,
             update_flops: 0.0,

@@ -17,8 +17,8 @@
 //!   covers and their hash; a resume checks both before it touches a byte, then cuts the logs back
 //!   to that point. A run killed at any moment resumes to the same policy bytes as an uninterrupted
 //!   one (a kill before the first checkpoint starts it again).
-//! - **Divergence stops the run** ([`LearnError::Diverged`]): a non-finite loss or multiplier (the
-//!   guarded [`Column`]s), observation ([`crate::collect::Stepper`]) or parameter (checked before
+//! - **Divergence stops the run** ([`LearnError::Diverged`]): a non-finite loss, gradient norm or
+//!   multiplier (the guarded [`Column`]s), observation ([`crate::collect::Stepper`]) or parameter (checked before
 //!   every checkpoint and export) ends it with the quantity and step named, keeping the last good
 //!   checkpoint and exporting nothing.
 
