@@ -38,65 +38,37 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// A config's `[env]` table; see the module docs. Unknown keys are rejected.
-#[derive(Debug, Clone, PartialEq, Default)]
+// `remote = "Self"`: the derives become inherent functions that the trait impls below call, so the
+// table form is parsed (and written) by derive while a bare ID string is accepted too.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct EnvConfig {
     /// Registered environment ID (see `trustrl envs`).
     pub id: String,
-    /// Physical parameters by name, e.g. `{ length = 0.7 }` (range-checked; see `trustrl envs`);
-    /// default none (the environment's defaults).
-    pub params: BTreeMap<String, f64>,
-    /// Structural constructor options, e.g. `{ is_slippery = false }` for FrozenLake; default none.
-    pub options: Kwargs,
     /// Episode step limit replacing the registry's (Gymnasium's `max_episode_steps`); default the
     /// registry's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_episode_steps: Option<u32>,
+    /// Physical parameters by name, e.g. `{ length = 0.7 }` (range-checked; see `trustrl envs`);
+    /// default none (the environment's defaults).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub params: BTreeMap<String, f64>,
+    /// Structural constructor options, e.g. `{ is_slippery = false }` for FrozenLake; default none.
+    #[serde(default, skip_serializing_if = "Kwargs::is_empty")]
+    pub options: Kwargs,
     /// Wrappers, applied in order (`[[env.wrappers]]`); default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub wrappers: Vec<WrapperConfig>,
-}
-
-/// The table form, parsed with unknown keys rejected.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct EnvTable {
-    id: String,
-    #[serde(default)]
-    params: BTreeMap<String, f64>,
-    #[serde(default)]
-    options: Kwargs,
-    #[serde(default)]
-    max_episode_steps: Option<u32>,
-    #[serde(default)]
-    wrappers: Vec<WrapperConfig>,
-}
-
-/// The table form as written back (empty parts left out).
-#[derive(Serialize)]
-struct EnvTableRef<'a> {
-    id: &'a str,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    max_episode_steps: Option<u32>,
-    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
-    params: &'a BTreeMap<String, f64>,
-    #[serde(skip_serializing_if = "Kwargs::is_empty")]
-    options: &'a Kwargs,
-    #[serde(skip_serializing_if = "<[_]>::is_empty")]
-    wrappers: &'a [WrapperConfig],
 }
 
 /// A bare ID is written back as a string, anything more as the table.
 impl Serialize for EnvConfig {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         if self.is_bare() {
-            return s.serialize_str(&self.id);
+            s.serialize_str(&self.id)
+        } else {
+            EnvConfig::serialize(self, s)
         }
-        EnvTableRef {
-            id: &self.id,
-            max_episode_steps: self.max_episode_steps,
-            params: &self.params,
-            options: &self.options,
-            wrappers: &self.wrappers,
-        }
-        .serialize(s)
     }
 }
 
@@ -112,14 +84,7 @@ impl<'de> Deserialize<'de> for EnvConfig {
                 Ok(EnvConfig::new(id))
             }
             fn visit_map<M: serde::de::MapAccess<'de>>(self, map: M) -> std::result::Result<EnvConfig, M::Error> {
-                let t = EnvTable::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
-                Ok(EnvConfig {
-                    id: t.id,
-                    params: t.params,
-                    options: t.options,
-                    max_episode_steps: t.max_episode_steps,
-                    wrappers: t.wrappers,
-                })
+                EnvConfig::deserialize(serde::de::value::MapAccessDeserializer::new(map))
             }
         }
         d.deserialize_any(V)
@@ -360,14 +325,22 @@ pub struct EnvMaker {
     registry: Arc<Registry>,
     observation_space: Space,
     action_space: Space,
+    max_episode_steps: Option<u32>,
+    normalizes_observations: bool,
 }
 
 impl EnvMaker {
     /// Checks `config` by building it once.
     pub fn new(config: EnvConfig, registry: Arc<Registry>) -> Result<Self> {
         let probe = registry.make(&config)?;
-        let (observation_space, action_space) = (probe.observation_space().clone(), probe.action_space().clone());
-        Ok(EnvMaker { config, registry, observation_space, action_space })
+        Ok(EnvMaker {
+            observation_space: probe.observation_space().clone(),
+            action_space: probe.action_space().clone(),
+            max_episode_steps: probe.max_episode_steps(),
+            normalizes_observations: probe.observation_normalization().is_some(),
+            config,
+            registry,
+        })
     }
     /// A spec of trustrl's own environments and wrappers.
     pub fn builtin(config: EnvConfig) -> Result<Self> {
@@ -385,6 +358,14 @@ impl EnvMaker {
     }
     pub fn action_space(&self) -> &Space {
         &self.action_space
+    }
+    /// The built environment's episode step limit, if it has one.
+    pub fn max_episode_steps(&self) -> Option<u32> {
+        self.max_episode_steps
+    }
+    /// Whether a wrapper of the spec normalizes observations ([`crate::Env::observation_normalization`]).
+    pub fn normalizes_observations(&self) -> bool {
+        self.normalizes_observations
     }
     /// The environment a trained policy is evaluated and deployed on: this spec without its
     /// training-only wrappers (whose effect the policy carries).
@@ -417,6 +398,11 @@ mod tests {
         let c =
             parse(r#"{"id": "Pendulum-v1", "params": {"g": 9.81}, "wrappers": [{"kind": "clip_action"}]}"#).unwrap();
         assert_eq!((c.id.as_str(), c.params["g"], c.wrappers[0].kind.as_str()), ("Pendulum-v1", 9.81, "clip_action"));
+        // Written back: a bare ID as a string, a table as a table, and both parse back the same.
+        assert_eq!(serde_json::to_string(&EnvConfig::new("CartPole-v1")).unwrap(), r#""CartPole-v1""#);
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(json.starts_with(r#"{"id":"Pendulum-v1""#), "{json}");
+        assert_eq!(parse(&json).unwrap(), c);
         let e = parse(r#"{"id": "Pendulum-v1", "param": {}}"#).unwrap_err().to_string();
         assert!(e.contains("param") && e.contains("params"), "{e}");
     }

@@ -91,7 +91,7 @@ pub fn evaluate(
     seed: u64,
 ) -> Result<(f64, f64, f64), LearnError> {
     let mut envs = Stepper::new(env, 1, seed)?;
-    let limit = env.make()?.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
+    let limit = env.max_episode_steps().unwrap_or(EVAL_MAX_STEPS);
     let mut obs = vec![0.0f32; envs.obs_dim()];
     let (mut rets, mut costs) = (Vec::new(), Vec::new());
     for e in 0..episodes {

@@ -16,7 +16,7 @@ use crate::LearnError;
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::{Autoreset, VecActions, VecConfig, VecEnv, VecSnapshot};
 use trustrl_env::wrappers::ObsNormStats;
-use trustrl_env::{ActionRef, DynEnv, EnvMaker, Info, Intervention, Space};
+use trustrl_env::{ActionRef, DynEnv, EnvMaker, Info, Intervention};
 
 /// Which action a learner learns from when a safety layer (shield, overseer) replaced its
 /// proposal: the `executed` one (with the environment's reward), or its own `proposed` one, charged
@@ -118,10 +118,6 @@ impl EpisodeBook {
         self.finished.clear();
         out
     }
-    /// Return and cost of copy `i`'s episode so far.
-    pub fn running(&self, i: usize) -> (f64, f64) {
-        (self.ret[i], self.cost[i])
-    }
 }
 
 /// The one step path; see the module docs.
@@ -195,12 +191,6 @@ impl Stepper {
     }
     pub fn obs_dim(&self) -> usize {
         self.venv.obs_dim()
-    }
-    pub fn observation_space(&self) -> &Space {
-        self.venv.observation_space()
-    }
-    pub fn action_space(&self) -> &Space {
-        self.venv.action_space()
     }
     /// The current observations (after resets), `n × obs_dim`.
     pub fn obs(&self) -> &[f32] {

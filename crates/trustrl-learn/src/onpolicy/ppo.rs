@@ -695,7 +695,7 @@ struct RolloutBuffers {
     disc_ret_f32: Vec<f32>,
     /// The action mask of each row's observation (all ones: none given), for masked updates.
     masks: Vec<u64>,
-    /// This step's network outputs and (categorical) log-probabilities, a row per copy.
+    /// This step's Gaussian means or categorical log-probabilities, a row per copy.
     step_out: Vec<f32>,
     step_lp: Vec<f32>,
     ws_a: Workspace<f32>,
@@ -861,9 +861,8 @@ impl PpoRun {
             for i in 0..n {
                 let out = &logits[i * na..(i + 1) * na];
                 let k = t * n + i;
-                // Kept for this step's row: a safety layer may replace the action, and the learner
-                // may learn from the executed one (its log-probability under the same policy).
-                b.step_out[i * na..(i + 1) * na].copy_from_slice(out);
+                // Each row keeps what the executed action's log-probability needs, should a safety
+                // layer replace the action and the learner learn from the executed one.
                 match &agent.gaussian {
                     None => {
                         let lp = &mut b.step_lp[i * na..(i + 1) * na];
@@ -874,6 +873,7 @@ impl PpoRun {
                         b.logp_old[k] = lp[a];
                     }
                     Some(g) => {
+                        b.step_out[i * na..(i + 1) * na].copy_from_slice(out);
                         let a = &mut b.actions[k * na..(k + 1) * na];
                         DiagGaussian::sample(out, &g.log_std, &mut agent.rng, a);
                         b.logp_old[k] = DiagGaussian::log_prob(out, &g.log_std, a);

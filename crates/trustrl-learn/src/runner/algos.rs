@@ -47,7 +47,7 @@ fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, Lea
     Ok(match cfg.algo {
         Algo::Ppo | Algo::A2c | Algo::PpoLag | Algo::PpoPidLag | Algo::Rcpo => {
             let on_policy = if cfg.algo == Algo::A2c { cfg.a2c.to_on_policy() } else { cfg.ppo.clone() };
-            if env.make()?.observation_normalization().is_some() && (on_policy.normalize_obs || on_policy.n_envs > 1) {
+            if env.normalizes_observations() && (on_policy.normalize_obs || on_policy.n_envs > 1) {
                 // Each copy would normalize on statistics of its own, and the policy carries one.
                 return Err(LearnError::Config(
                     "env.wrappers: normalize_observation keeps statistics per environment copy; with several \
