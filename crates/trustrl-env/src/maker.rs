@@ -141,16 +141,76 @@ impl std::fmt::Display for EnvConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WrapperConfig {
     pub kind: String,
-    #[serde(flatten)]
+    /// Every number finite: a NaN or an infinity is refused here, naming the option, since the
+    /// map could not hold it (it would turn into a JSON `null`).
+    #[serde(flatten, deserialize_with = "finite_options")]
     pub options: serde_json::Map<String, serde_json::Value>,
 }
 
 impl WrapperConfig {
     /// Parses the options into a kind's typed options struct (declare it with
-    /// `#[serde(deny_unknown_fields)]` so that a typo is an error).
+    /// `#[serde(deny_unknown_fields)]` so that a typo is an error); errors name the option.
     pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
-        serde_json::from_value(serde_json::Value::Object(self.options.clone()))
-            .map_err(|e| EnvError::InvalidConfig(format!("wrapper `{}`: {e}", self.kind)))
+        serde_path_to_error::deserialize(serde_json::Value::Object(self.options.clone()))
+            .map_err(|e| EnvError::InvalidConfig(e.to_string()))
+    }
+}
+
+/// A JSON value with every number finite.
+struct Finite;
+
+impl<'de> serde::de::Visitor<'de> for Finite {
+    type Value = serde_json::Value;
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a finite number, a string, a boolean, a list or a table")
+    }
+    fn visit_bool<E>(self, v: bool) -> std::result::Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_i64<E>(self, v: i64) -> std::result::Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_u64<E>(self, v: u64) -> std::result::Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_f64<E: serde::de::Error>(self, v: f64) -> std::result::Result<Self::Value, E> {
+        serde_json::Number::from_f64(v)
+            .map(serde_json::Value::Number)
+            .ok_or_else(|| E::custom(format!("{v} is not a finite number")))
+    }
+    fn visit_str<E>(self, v: &str) -> std::result::Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<Self::Value, A::Error> {
+        let mut out = Vec::new();
+        while let Some(v) = seq.next_element_seed(Finite)? {
+            out.push(v);
+        }
+        Ok(out.into())
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> std::result::Result<Self::Value, A::Error> {
+        let mut out = serde_json::Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let v = map.next_value_seed(Finite).map_err(|e| serde::de::Error::custom(format!("`{key}`: {e}")))?;
+            out.insert(key, v);
+        }
+        Ok(out.into())
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for Finite {
+    type Value = serde_json::Value;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> std::result::Result<Self::Value, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+fn finite_options<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<serde_json::Map<String, serde_json::Value>, D::Error> {
+    match d.deserialize_map(Finite)? {
+        serde_json::Value::Object(m) => Ok(m),
+        other => Err(serde::de::Error::custom(format!("wrapper options must be a table, got {other}"))),
     }
 }
 
@@ -311,7 +371,13 @@ impl Registry {
             env.set_param(name, value).map_err(|e| EnvError::InvalidConfig(format!("env.params.{name}: {e}")))?;
         }
         for (i, w) in cfg.wrappers.iter().enumerate() {
-            let at = |e: EnvError| EnvError::InvalidConfig(format!("env.wrappers[{i}] ({}): {e}", w.kind));
+            let at = |e: EnvError| {
+                let why = match e {
+                    EnvError::InvalidConfig(m) => m,
+                    other => other.to_string(),
+                };
+                EnvError::InvalidConfig(format!("env.wrappers[{i}] ({}): {why}", w.kind))
+            };
             env = (self.wrapper(&w.kind).map_err(at)?.apply)(w, env).map_err(at)?;
         }
         Ok(env)

@@ -1,7 +1,9 @@
 //! No config value can panic, abort or hang a run: every key of every shipped config (and every
 //! other setting of its algorithm's sections) set to NaN, ±inf, −1, 0, a huge number and wrong
 //! types either fails to parse with an error naming the key, or trains one unit to a clean end.
-//! Runs that end with non-finite weights are listed, not failed (a divergence guard is to follow).
+//! A run may also end in a divergence stop (a clear error); one that ends with non-finite weights
+//! or losses has slipped past the divergence guard and fails the test. The `[env]` table's values
+//! (time limit, physical parameters, wrapper options) are fuzzed the same way.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -308,4 +310,52 @@ fn every_shipped_config_trains_a_unit_on_its_environment() {
         let _ = std::fs::remove_dir_all(&dir);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A table-form `[env]` with a value of each kind a user types there; `{key}` placeholders.
+const ENV_TABLE: &str = "algo = \"sac\"\ntotal_timesteps = 300\neval_episodes = 1\neval_freq = 0\n\
+    [env]\nid = \"Pendulum-v1\"\nmax_episode_steps = {max_episode_steps}\n\
+    params = { max_torque = {max_torque}, g = {g} }\n\
+    [[env.wrappers]]\nkind = \"rescale_action\"\nmin = {min}\nmax = {max}\n\
+    [[env.wrappers]]\nkind = \"normalize_observation\"\nepsilon = {epsilon}\nclip = {clip}\n\
+    [sac]\nlearning_starts = 100\nbatch_size = 32\nhidden = [16, 16]\n";
+
+#[test]
+fn no_env_table_value_panics_aborts_or_hangs() {
+    silence_panics();
+    let valid = [
+        ("max_episode_steps", "50"),
+        ("max_torque", "2.0"),
+        ("g", "10.0"),
+        ("min", "-1.0"),
+        ("max", "1.0"),
+        ("epsilon", "1e-8"),
+        ("clip", "10.0"),
+    ];
+    let dir = scratch("env-table");
+    let mut failures = Vec::new();
+    for (key, _) in valid {
+        let sample = if key == "max_episode_steps" { toml::Value::Integer(50) } else { toml::Value::Float(1.0) };
+        for value in values(Some(&sample)) {
+            let mut text = ENV_TABLE.to_string();
+            for (k, v) in valid {
+                text = text.replace(&format!("{{{k}}}"), if k == key { &value } else { v });
+            }
+            let what = format!("env table: {key} = {value}");
+            match guarded(&text, Vec::new(), dir.clone()) {
+                Err(e) => failures.push(format!("{what}: {e}")),
+                Ok(Verdict::Refused(msg) | Verdict::RunError(msg)) => {
+                    if !names(&msg, key) && !msg.contains("training diverged") {
+                        failures.push(format!("{what}: the error does not name `{key}`: {msg}"));
+                    }
+                }
+                Ok(Verdict::Trained(Some(bad))) => failures.push(format!("{what}: non-finite past the guard: {bad}")),
+                Ok(Verdict::Trained(None)) => {}
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    // Printed as well: the panic hook is silenced for the cases.
+    failures.iter().for_each(|f| eprintln!("{f}"));
+    assert!(failures.is_empty(), "{} failing cases:\n{}", failures.len(), failures.join("\n"));
 }

@@ -370,7 +370,10 @@ pub fn run(
     progress: impl FnMut(&Progress),
 ) -> Result<Outcome, LearnError> {
     cfg.validate()?;
-    let env_error = |e| LearnError::Config(format!("env: {e}"));
+    let env_error = |e| match e {
+        trustrl_env::EnvError::InvalidConfig(m) => LearnError::Config(format!("env: {m}")),
+        other => LearnError::Config(format!("env: {other}")),
+    };
     let env = EnvMaker::new(cfg.env.clone(), opts.registry.clone()).map_err(env_error)?;
     // Evaluation and export see the environment the policy is deployed on.
     let deployment = env.deployment().map_err(env_error)?;
