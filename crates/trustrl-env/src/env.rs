@@ -43,6 +43,10 @@ pub struct Info {
     /// per-step cost that a budget averages: a cost limit tolerates some cost, a catastrophe is
     /// never acceptable. Set by the environment (or a layer that detects one).
     pub catastrophe: bool,
+    /// The task's goal was reached on this step (Recovery RL's navigation and maze tasks: within
+    /// the success radius of the goal). A learner's records count an episode with such a step as
+    /// a success; environments without a goal leave it false.
+    pub success: bool,
     /// What a safety layer between the policy and the environment (a shield, an overseer) did with
     /// this step's action; `None` where no such layer is present.
     pub intervention: Option<Intervention>,

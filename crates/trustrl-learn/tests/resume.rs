@@ -47,6 +47,10 @@ fn check_resume_is_bitwise(name: &str, toml: &str, stop_at: u64, has_rate: bool)
     assert!(ck_a.without("driver") == ck_b.without("driver"), "{name}: final checkpoints differ");
     assert_eq!(values(&a.join("metrics.csv"), has_rate), values(&b.join("metrics.csv"), has_rate), "{name}");
     assert_eq!(values(&a.join("evaluations.csv"), false), values(&b.join("evaluations.csv"), false), "{name}");
+    // One row per training episode, the same in both (the file is rewritten at every checkpoint).
+    let episodes = values(&a.join("episodes.csv"), false);
+    assert_eq!(episodes, values(&b.join("episodes.csv"), false), "{name}");
+    assert_eq!(episodes.len() as u64, whole.training_episodes + 1, "{name}: a row per episode");
     assert!(values(&a.join("evaluations.csv"), false).len() > 2, "{name}: periodic evaluations were written");
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);

@@ -70,11 +70,35 @@ impl Default for Finished {
     }
 }
 
+/// One finished training episode, a row of the run folder's `episodes.csv`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRow {
+    /// Environment steps taken (all copies) when it ended.
+    pub timesteps: u64,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub cost: f64,
+    pub length: u32,
+    /// A step reached the task's goal ([`Info::success`]).
+    pub success: bool,
+    /// Steps flagged [`Info::catastrophe`] (a constraint violation in Recovery RL's tasks).
+    pub catastrophes: u32,
+}
+
 /// What the training episodes did: per-copy running sums and the totals a safety report needs.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeBook {
     ret: Vec<f64>,
     cost: Vec<f64>,
+    /// The episode in progress of each copy (length, success, catastrophes so far).
+    #[serde(default)]
+    current: Vec<EpisodeRow>,
+    /// Every finished episode, in order (the run's `episodes.csv`).
+    #[serde(default)]
+    pub episodes: Vec<EpisodeRow>,
+    /// Finished episodes that reached the goal ([`Info::success`]).
+    #[serde(default)]
+    pub successes: u64,
     /// `(return, cost)` of the episodes ended since the last [`EpisodeBook::take_finished`].
     finished: Vec<(f64, f64)>,
     /// Environment steps taken (all copies).
@@ -111,7 +135,12 @@ pub struct Judged {
 
 impl EpisodeBook {
     pub fn new(n: usize) -> Self {
-        EpisodeBook { ret: vec![0.0; n], cost: vec![0.0; n], ..EpisodeBook::default() }
+        EpisodeBook {
+            ret: vec![0.0; n],
+            cost: vec![0.0; n],
+            current: vec![EpisodeRow::default(); n],
+            ..EpisodeBook::default()
+        }
     }
     /// Books one step of copy `i`.
     pub fn record(&mut self, i: usize, reward: f64, cost: f64, done: bool, info: &Info) {
@@ -120,6 +149,10 @@ impl EpisodeBook {
         self.cost[i] += cost;
         self.training_cost += cost;
         self.catastrophes += info.catastrophe as u64;
+        let e = &mut self.current[i];
+        e.length += 1;
+        e.success |= info.success;
+        e.catastrophes += info.catastrophe as u32;
         if let Some(iv) = &info.intervention {
             self.interventions += iv.replaced as u64;
             let j = &mut self.judged;
@@ -132,6 +165,9 @@ impl EpisodeBook {
         }
         if done {
             self.finished.push((self.ret[i], self.cost[i]));
+            let e = std::mem::take(&mut self.current[i]);
+            self.successes += e.success as u64;
+            self.episodes.push(EpisodeRow { timesteps: self.steps, ret: self.ret[i], cost: self.cost[i], ..e });
             (self.ret[i], self.cost[i]) = (0.0, 0.0);
         }
     }

@@ -69,6 +69,13 @@ pub struct Summary {
     /// Training steps flagged catastrophic, and steps on which a safety layer replaced the action.
     pub catastrophes: u64,
     pub interventions: u64,
+    /// Training episodes finished, and those that reached the task's goal
+    /// ([`trustrl_env::Info::success`]; Recovery RL's successes). `episodes.csv` has one row per
+    /// training episode.
+    #[serde(default)]
+    pub training_episodes: u64,
+    #[serde(default)]
+    pub successes: u64,
     /// Proposals a safety layer judged unsafe, steps an overseer labelled, and the layer's false
     /// positives and negatives against a reference judge (see [`crate::collect::EpisodeBook`]).
     /// For `oversight` (HIRL) the false positives and negatives are the learned blocker's, counted
@@ -308,6 +315,7 @@ pub const RUN_FILES: &[&str] = &[
     "policy.json",
     "policy.safetensors",
     "labels.csv",
+    "episodes.csv",
 ];
 
 /// Whether `out` holds a run this crate wrote: a checkpoint, or a `metrics.csv` with its header.
@@ -413,6 +421,18 @@ fn deployed(learner: &mut dyn Learner) -> Result<Greedy<'_>, LearnError> {
     Ok(greedy)
 }
 
+/// Writes `episodes.csv` (one row per finished training episode, in order) atomically: at every
+/// checkpoint, so that a resumed run's file is an uninterrupted one's, and at the end.
+fn write_episodes(out: &Path, book: &crate::collect::EpisodeBook) -> Result<(), LearnError> {
+    let mut text = String::from("episode,timesteps,return,cost,length,success,catastrophes\n");
+    for (k, e) in book.episodes.iter().enumerate() {
+        let line = csv(&[&k, &e.timesteps, &e.ret, &e.cost, &e.length, &(e.success as u8), &e.catastrophes]);
+        text.push_str(&line);
+        text.push('\n');
+    }
+    crate::files::write_atomic(&out.join("episodes.csv"), text.as_bytes())
+}
+
 fn csv(values: &[&dyn std::fmt::Display]) -> String {
     values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
 }
@@ -423,7 +443,7 @@ fn header(learner: &dyn Learner) -> String {
         .into_iter()
         .chain(own)
         .chain(["cumulative_cost", "catastrophes", "interventions", "blocks", "labels"])
-        .chain(["false_positives", "false_negatives", "steps_per_s"])
+        .chain(["false_positives", "false_negatives", "successes", "steps_per_s"])
         .collect::<Vec<_>>()
         .join(",")
 }
@@ -504,6 +524,7 @@ fn drive(
         if !labels.is_empty() {
             crate::files::write_atomic(&out.join("labels.csv"), crate::oversight::labels_csv(labels).as_bytes())?;
         }
+        write_episodes(out, &learner.stepper().book)?;
         ck.write(out)
     };
     // A step count `every` comes due when a unit crosses one of its multiples.
@@ -534,6 +555,7 @@ fn drive(
                 &book.judged.labels,
                 &book.judged.false_positives,
                 &book.judged.false_negatives,
+                &book.successes,
                 &sps,
             ]));
             metrics.line(&line);
@@ -614,6 +636,8 @@ fn drive(
         catastrophes: book.catastrophes,
         interventions: book.interventions,
         judged: book.judged,
+        training_episodes: book.episodes.len() as u64,
+        successes: book.successes,
         cost_limit: constraint.map(|c| c.0),
         lambda: constraint.map(|c| c.1),
     };
