@@ -62,6 +62,7 @@ mod env;
 mod error;
 mod flat;
 mod maker;
+pub mod offline;
 pub mod params;
 pub mod parity;
 mod registry;

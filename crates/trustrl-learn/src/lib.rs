@@ -49,6 +49,7 @@ pub mod distributions;
 pub mod export;
 pub mod files;
 pub mod nets;
+pub mod offline;
 pub mod offpolicy;
 pub mod onpolicy;
 pub mod oversight;
