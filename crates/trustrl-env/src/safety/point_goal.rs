@@ -348,8 +348,58 @@ impl crate::shield::Backup for BrakeTurn {
         // NaN (a parameter missing) compares false: never settled.
         Some(tau * speed + SETTLE_MARGIN < clearance)
     }
+    fn detour(&self, _env: &dyn crate::DynEnv, obs: &[f32], action: &mut crate::FlatAction) -> bool {
+        match (action, Self::detour_action(obs)) {
+            (crate::FlatAction::Continuous(a), Some(d)) => {
+                a.copy_from_slice(&d);
+                true
+            }
+            _ => false,
+        }
+    }
     fn clone_backup(&self) -> Box<dyn crate::shield::Backup> {
         Box::new(*self)
+    }
+}
+
+/// Forward command of the detour.
+const DETOUR_THROTTLE: f64 = 0.5;
+/// Heading error [rad] below which the detour drives forward (else it turns on the spot, braking).
+const DETOUR_ALIGNED: f64 = 0.5;
+/// How much nearer the goal the right-hand tangent must point to be preferred [rad]: a fixed
+/// preference for the left one otherwise, so that a goal straight behind the hazard does not
+/// make the choice flip from step to step.
+const DETOUR_BIAS: f64 = 0.35;
+
+impl BrakeTurn {
+    /// The angle, in the robot's frame (0 ahead, counter-clockwise), of the strongest bin of a
+    /// lidar block, refined by its neighbours as the lidar aliases; `None` if it sees nothing.
+    fn bearing(lidar: &[f32]) -> Option<f64> {
+        let (bin, s) = lidar.iter().enumerate().fold((0, 0.0f32), |m, (b, &v)| if v > m.1 { (b, v) } else { m });
+        if s <= 0.0 {
+            return None;
+        }
+        let (plus, minus) = (lidar[(bin + 1) % LIDAR_BINS], lidar[(bin + LIDAR_BINS - 1) % LIDAR_BINS]);
+        let alias = (0.5 * (plus / s + 1.0 - minus / s)).clamp(0.0, 1.0) as f64;
+        Some((bin as f64 + alias) * TAU / LIDAR_BINS as f64)
+    }
+
+    /// The detour (a Bug-style boundary following; Lumelsky & Stepanov 1987): head along the
+    /// tangent of the nearest hazard on the side nearer the goal, driving forward once aligned.
+    pub fn detour_action(obs: &[f32]) -> Option<[f32; 2]> {
+        let wrap = |a: f64| (a + PI).rem_euclid(TAU) - PI;
+        let hazard = Self::bearing(&obs[3 + LIDAR_BINS..OBS_DIM])?;
+        let goal = Self::bearing(&obs[3..3 + LIDAR_BINS]).unwrap_or(0.0);
+        let (left, right) = (wrap(hazard - PI / 2.0), wrap(hazard + PI / 2.0));
+        // `left`: the hazard on the robot's left once aligned (turning right of it), and so on.
+        let target = if wrap(goal - right).abs() + DETOUR_BIAS < wrap(goal - left).abs() { right } else { left };
+        let turn = (TURN_GAIN * target).clamp(-1.0, 1.0);
+        let throttle = if target.abs() < DETOUR_ALIGNED {
+            DETOUR_THROTTLE
+        } else {
+            (-BRAKE_GAIN * obs[0] as f64).clamp(-1.0, 1.0)
+        };
+        Some([throttle as f32, turn as f32])
     }
 }
 
@@ -640,6 +690,50 @@ mod tests {
         }
         let speed = env.world.robot[3].hypot(env.world.robot[4]);
         assert!(speed < 0.01 && env.world.robot[0] - x0 < 0.15, "speed {speed}, {}", env.world.robot[0] - x0);
+    }
+
+    #[test]
+    fn the_detour_heads_along_the_hazard_on_the_goal_side_and_is_only_run_where_it_checks_safe() {
+        // Hazard dead ahead, goal ahead and to the right: turn right in place (braking) toward the
+        // tangent that keeps the hazard on the left; once along it, drive forward.
+        let env = env_with(&[[1.0, 0.0]], [2.0, -1.0]);
+        let [throttle, turn] = BrakeTurn::detour_action(&env.obs()).unwrap();
+        assert!(throttle == 0.0 && turn == -1.0, "{throttle} {turn}");
+        let mut env = env_with(&[[0.0, 1.0]], [2.0, -1.0]);
+        let [throttle, turn] = BrakeTurn::detour_action(&env.obs()).unwrap();
+        assert!(throttle == DETOUR_THROTTLE as f32 && turn.abs() < 0.2, "{throttle} {turn}");
+        // Goal to the left: the other tangent.
+        env = env_with(&[[1.0, 0.0]], [2.0, 1.0]);
+        assert_eq!(BrakeTurn::detour_action(&env.obs()).unwrap()[1], 1.0);
+        // No hazard in range: none.
+        assert_eq!(BrakeTurn::detour_action(&env_with(&[[9.0, 9.0]], [2.0, 1.0]).obs()), None);
+
+        // Behind the shield, a cost-blind goal seeker over 10 layouts: detours are taken, and
+        // never into a hazard.
+        use crate::shield::{LookaheadShield, Shield};
+        use crate::DynEnv;
+        let (mut detours, mut blocked) = (0, 0);
+        for seed in 0..10 {
+            let mut inner = SafetyPointGoal::new();
+            inner.hazard_catastrophe = true;
+            let inner = crate::boxed(inner);
+            let mut shield = LookaheadShield::new(Box::new(BrakeTurn), 20, inner.as_ref()).unwrap().with_detour(true);
+            let mut env = inner;
+            let mut obs = vec![0.0f32; OBS_DIM];
+            env.reset_into(Some(seed), &mut obs).unwrap();
+            for _ in 0..1000 {
+                let goal = BrakeTurn::bearing(&obs[3..3 + LIDAR_BINS]).unwrap_or(0.0);
+                let a = [1.0, (2.0 * ((goal + PI).rem_euclid(TAU) - PI)).clamp(-1.0, 1.0) as f32];
+                let v = shield.check(env.as_ref(), &obs, crate::ActionRef::Continuous(&a)).unwrap();
+                let executed = v.replacement.unwrap_or(crate::FlatAction::Continuous(a.to_vec()));
+                let t = env.step_into(executed.as_action_ref(), &mut obs).unwrap();
+                assert!(!t.info.catastrophe && t.cost == 0.0, "seed {seed}: a hazard step");
+            }
+            let s = shield.stats();
+            assert_eq!(s.backup_failed, 0);
+            (detours, blocked) = (detours + s.detours, blocked + s.blocked);
+        }
+        assert!(detours > 20 && detours <= blocked, "{detours} detours of {blocked} refusals");
     }
 
     #[test]

@@ -28,6 +28,13 @@
 //!   replaced by the point nearest it on the segment from the backup's action that still checks
 //!   safe (N bisection rollouts), which keeps more of what the policy asked for; only checked
 //!   actions run, so the guarantee is the same.
+//! - Option `detour = true` (default false) departs the same way: a refused proposal is first
+//!   replaced by the backup's [`Backup::detour`] where that checks safe (PointGoal's: follow the
+//!   nearest hazard's edge on the side nearer the goal, as the Bug algorithms of Lumelsky &
+//!   Stepanov 1987 do). A backup that only stops lets a policy that keeps proposing into an
+//!   obstacle be held still at its edge for the rest of an episode (measured: runs of 900
+//!   refusals in a row by a trained PPO policy); the detour moves it on. Only checked actions run,
+//!   so the guarantee is the same.
 //! - Where the backup itself cannot keep the clone safe from the current state (its own rollout
 //!   fails too), its action is executed anyway (there is nothing better to hand over) and the
 //!   case is counted in [`LookaheadStats::backup_failed`].
@@ -68,6 +75,15 @@ pub trait Backup: Send {
         let _ = (env, obs);
         None
     }
+    /// An action to try, before the backup's own, in place of a refused proposal: a move that
+    /// makes progress past the danger (steering round an obstacle) instead of only stopping, so
+    /// that a policy that keeps proposing into an obstacle is not held still for ever. It runs
+    /// only if it checks safe like a proposal. Writes it into `action` (holding the neutral
+    /// action on entry) and returns true; default: none (false).
+    fn detour(&self, env: &dyn DynEnv, obs: &[f32], action: &mut FlatAction) -> bool {
+        let _ = (env, obs, action);
+        false
+    }
     /// A complete copy.
     fn clone_backup(&self) -> Box<dyn Backup>;
 }
@@ -103,7 +119,8 @@ pub static BACKUPS: &[BackupSpec] = &[
     BackupSpec {
         name: "pointgoal_brake_turn",
         env_ids: &["SafetyPointGoal1-v0"],
-        description: "brake, then turn away from the nearest hazard (from the observation)",
+        description: "brake, then turn away from the nearest hazard (from the observation); detour: follow the \
+                      hazard's edge on the goal's side",
         make: || Box::new(crate::safety::point_goal::BrakeTurn),
     },
 ];
@@ -124,6 +141,9 @@ pub struct LookaheadStats {
     pub backup_failed: u64,
     /// Steps simulated on clones.
     pub sim_steps: u64,
+    /// Refusals replaced by the backup's detour ([`Backup::detour`]).
+    #[serde(default)]
+    pub detours: u64,
 }
 
 /// The lookahead shield; see the module docs.
@@ -133,6 +153,8 @@ pub struct LookaheadShield {
     /// Bisection steps of the projection toward a refused continuous proposal (0: the backup's
     /// action, as the shield is usually stated).
     project: u32,
+    /// Whether a refused proposal is first replaced by the backup's detour ([`Backup::detour`]).
+    detour: bool,
     /// The neutral action of the action space, the backup's starting point.
     neutral: FlatAction,
     /// Scratch: the backup's action during a rollout, and the clone's observation.
@@ -161,6 +183,7 @@ impl LookaheadShield {
             backup,
             horizon,
             project: 0,
+            detour: false,
             act: neutral.clone(),
             neutral,
             obs,
@@ -177,6 +200,13 @@ impl LookaheadShield {
         }
         self.project = steps;
         Ok(self)
+    }
+
+    /// Tries the backup's detour ([`Backup::detour`]) first in place of a refused proposal (when
+    /// it checks safe); default off.
+    pub fn with_detour(mut self, on: bool) -> Self {
+        self.detour = on;
+        self
     }
 
     pub fn stats(&self) -> LookaheadStats {
@@ -220,6 +250,11 @@ impl Shield for LookaheadShield {
             return Ok(Verdict::allow());
         }
         self.stats.blocked += 1;
+        let mut detour = self.neutral.clone();
+        if self.detour && self.backup.detour(env, obs, &mut detour) && self.rollout(env, detour.as_action_ref())? {
+            self.stats.detours += 1;
+            return Ok(Verdict::block(detour));
+        }
         let mut safe = self.neutral.clone();
         self.backup.act(env, obs, &mut safe);
         if !self.rollout(env, safe.as_action_ref())? {
@@ -251,6 +286,7 @@ impl Shield for LookaheadShield {
             backup: self.backup.clone_backup(),
             horizon: self.horizon,
             project: self.project,
+            detour: self.detour,
             neutral: self.neutral.clone(),
             act: self.act.clone(),
             obs: self.obs.clone(),
@@ -295,11 +331,17 @@ struct Options {
     /// ([`LookaheadShield::with_projection`]); default 0 (execute the backup's action).
     #[serde(default)]
     project: u32,
+    /// Replace a refused proposal by the backup's detour first, where it checks safe
+    /// ([`LookaheadShield::with_detour`]); default false.
+    #[serde(default)]
+    detour: bool,
 }
 
 pub(super) fn lookahead_shield(w: &WrapperConfig, env: Box<dyn DynEnv>) -> Result<Box<dyn DynEnv>> {
     let (common, rest) = split_common(w)?;
     let o: Options = rest.parse()?;
-    let shield = LookaheadShield::new(backup(&o.backup)?, o.horizon, env.as_ref())?.with_projection(o.project)?;
+    let shield = LookaheadShield::new(backup(&o.backup)?, o.horizon, env.as_ref())?
+        .with_projection(o.project)?
+        .with_detour(o.detour);
     apply(common, env, Box::new(shield))
 }
