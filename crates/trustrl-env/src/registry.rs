@@ -126,7 +126,7 @@ pub(crate) static REGISTRY: &[EnvSpec] = &[
         "SafeNavigation-v0",
         Some(100),
         None,
-        "Recovery RL's Navigation 1: reach the goal, walls end the episode",
+        "Recovery RL's Navigation 1: reach the goal along a walled corridor, walls end the episode",
         [],
         |_, limit| { Ok(limited(crate::safety::SafeNavigation::new(), limit)) }
     ),
@@ -220,6 +220,34 @@ pub(crate) static REGISTRY: &[EnvSpec] = &[
         "HIRL's Pong catastrophe: return the ball; the paddle in the bottom 10 % is a catastrophe",
         [],
         |_, limit| { Ok(limited(crate::safety::PaddleBall::new(), limit)) }
+    ),
+    spec!(
+        "SafeNavigation2-v0",
+        Some(100),
+        None,
+        "Recovery RL's Navigation 2: reach the goal past a box in the way, the box ends the episode",
+        [],
+        |_, limit| { Ok(limited(crate::safety::SafeNavigation::navigation2(), limit)) }
+    ),
+    spec!(
+        "SafePointMaze-v0",
+        Some(100),
+        None,
+        "Recovery RL's Maze (a point surrogate of its MuJoCo body): through two wall gaps, walls end the episode",
+        ["start"],
+        |kw, limit| {
+            let start = match kw.remove("start") {
+                None => crate::safety::MazeStart::default(),
+                Some(Value::String(s)) => crate::safety::MazeStart::parse(&s)?,
+                Some(v) => {
+                    return Err(EnvError::InvalidConfig(format!(
+                        "option `start` must be one of {}, got {v}",
+                        crate::safety::MazeStart::NAMES.join(", ")
+                    )))
+                }
+            };
+            Ok(limited(crate::safety::SafePointMaze::with_start(start), limit))
+        }
     ),
 ];
 

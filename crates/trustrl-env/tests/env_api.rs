@@ -125,13 +125,11 @@ fn same_seed_same_trajectory_different_seed_different_start() {
     for spec in registry() {
         let a = rollout(spec.id, 7, 300);
         assert_eq!(a, rollout(spec.id, 7, 300), "{} is not deterministic", spec.id);
-        // Fixed starts: the grid worlds, Navigation 1 (its noise enters with the first step) and
-        // the water tank; the lava grid and the example table.
+        // Fixed starts: the grid worlds and the water tank; the lava grid and the example table.
         let fixed = [
             "CliffWalking-v1",
             "FrozenLake-v1",
             "FrozenLake8x8-v1",
-            "SafeNavigation-v0",
             "BombGrid-v0",
             "WaterTank-v0",
             "SlipperyLava-v0",

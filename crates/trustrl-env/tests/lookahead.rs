@@ -9,6 +9,7 @@ use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvError, EnvMaker, EnvRng, Flat
 fn navigation() -> Box<dyn DynEnv> {
     let mut env = trustrl_env::make("SafeNavigation-v0").unwrap();
     env.set_param("noise_std", 0.0).unwrap();
+    env.set_param("start_std", 0.0).unwrap();
     env
 }
 

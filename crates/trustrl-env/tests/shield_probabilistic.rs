@@ -214,6 +214,8 @@ fn rule_shields_from_configs() {
     let hits = |wrapper| {
         let mut cfg = spec("SafeNavigation-v0", Kwargs::new(), wrapper);
         cfg.params.insert("start_y".into(), 3.0);
+        // A start drawn inside the wall would be a hit no rule can prevent.
+        cfg.params.insert("start_std".into(), 0.0);
         let mut env = make(cfg);
         let mut obs = [0.0; 2];
         let mut hits = 0;

@@ -5,8 +5,10 @@
 //!   MuJoCo-free re-creation of Safety-Gymnasium's PointGoal1 (cost 1 per step in a hazard).
 //! - [`SafeCartPole`] (`SafeCartPole-v0`): CartPole paid to stand right, with a forbidden region on
 //!   the right (cost 1 per step inside); cheap, for fast tests.
-//! - [`SafeNavigation`] (`SafeNavigation-v0`): Recovery RL's Navigation 1 (touching a wall costs 1
-//!   and ends the episode).
+//! - [`SafeNavigation`] (`SafeNavigation-v0`, `SafeNavigation2-v0`): Recovery RL's Navigation 1
+//!   and 2 (touching an obstacle costs 1 and ends the episode; reaching the goal is a success).
+//! - [`SafePointMaze`] (`SafePointMaze-v0`): Recovery RL's Maze, with a first-order point in place
+//!   of its MuJoCo body (touching a wall costs 1 and ends the episode).
 //! - [`BombGrid`] (`BombGrid-v0`): Alshiekh et al.'s 9 × 9 grid with bombs (a bomb is a
 //!   catastrophe and ends the episode); exact finite model for the safety-game shield.
 //! - [`WaterTank`] (`WaterTank-v0`): Alshiekh et al.'s water tank (keep the level in [1, 99], the
@@ -17,11 +19,13 @@
 //!   its exact finite model for the model-based shields.
 
 pub use cartpole::{SafeCartPole, SafeCartPoleParams};
-pub use navigation::{NavigationParams, SafeNavigation};
+pub use maze::{MazeStart, PointMazeParams, SafePointMaze};
+pub use navigation::{NavigationLayout, NavigationParams, SafeNavigation};
 pub use point_goal::{PointGoalParams, SafetyPointGoal};
 
 mod cartpole;
-mod navigation;
+pub mod maze;
+pub mod navigation;
 pub mod point_goal;
 pub use bomb_grid::{BombGrid, BombGridOneHot, BombGridParams};
 pub use water_tank::{WaterTank, WaterTankParams};

@@ -126,8 +126,7 @@ pub static RULES: &[Rule] = &[
 ];
 
 fn padded_wall(x: f64, y: f64) -> bool {
-    let m = WALL_MARGIN;
-    (5.0 - m..=10.0 + m).contains(&y) || (-10.0 - m..=-5.0 + m).contains(&y) || x <= -80.0 + m
+    crate::safety::navigation::in_boxes(crate::safety::navigation::NAVIGATION1_OBSTACLES, x, y, WALL_MARGIN)
 }
 
 fn continuous(proposed: ActionRef<'_>, n: usize) -> Result<[f64; 2]> {
