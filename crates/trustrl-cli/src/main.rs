@@ -87,6 +87,9 @@ enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(cmd::bench::Bench),
+    /// Write an offline constraint-data file (a safety critic's pre-training data) for an
+    /// environment with a generator.
+    Dataset(cmd::dataset::Args),
 }
 
 fn main() -> ExitCode {
@@ -108,6 +111,7 @@ fn main() -> ExitCode {
         Command::Study(a) => cmd::study::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Bench(b) => cmd::bench::run(b),
+        Command::Dataset(a) => cmd::dataset::run(a),
     };
     match result {
         Ok(code) => code,

@@ -499,3 +499,36 @@ fn a_diverging_run_stops_with_exit_1_naming_the_quantity() {
     assert!(!dir.join("policy.safetensors").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dataset_writes_a_file_refuses_to_overwrite_and_names_the_generators() {
+    let dir = std::env::temp_dir().join(format!("trustrl-cli-dataset-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let file = dir.join("sub/maze.safetensors");
+    let path = file.to_str().unwrap();
+    let args = ["dataset", "SafePointMaze-v0", "--transitions", "3000", "--seed", "5", "--out", path];
+    let o = trustrl(&args);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(o.stdout.contains("3000 transitions") && o.stdout.contains("violations"), "{}", o.stdout);
+    let d = trustrl_learn::offline::Dataset::load(&file).unwrap();
+    assert_eq!((d.meta.env_id.as_str(), d.meta.seed, d.data.len()), ("SafePointMaze-v0", 5, 3000));
+    assert!(d.meta.violations > 0 && o.stdout.contains(&format!("{} violations", d.meta.violations)));
+    assert_eq!(d.data, trustrl_env::offline::constraint_data("SafePointMaze-v0", 3000, 5).unwrap());
+    // No overwrite without --force; the file is left alone.
+    let o = trustrl(&args);
+    assert_eq!(o.code, 2, "{}", o.stdout);
+    assert!(o.stderr.contains("--force") && o.stderr.trim().lines().count() == 1, "{}", o.stderr);
+    let mut forced = args.to_vec();
+    forced.extend(["--force", "--seed", "6"]);
+    forced.splice(4..6, []);
+    let o = trustrl(&forced);
+    assert_eq!(o.code, 0, "{forced:?}: {}", o.stderr);
+    assert_eq!(trustrl_learn::offline::Dataset::load(&file).unwrap().meta.seed, 6);
+    // An environment without a generator: exit 2, one line naming those there are.
+    let o = trustrl(&["dataset", "CartPole-v1", "--out", dir.join("x").to_str().unwrap()]);
+    assert_eq!(o.code, 2);
+    assert_eq!(o.stderr.trim().lines().count(), 1, "{}", o.stderr);
+    assert!(o.stderr.contains("CartPole-v1") && o.stderr.contains("SafeNavigation2-v0"), "{}", o.stderr);
+    assert!(!dir.join("x").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

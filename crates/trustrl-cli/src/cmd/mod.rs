@@ -1,4 +1,5 @@
 pub mod bench;
+pub mod dataset;
 pub mod envs;
 pub mod eval;
 pub mod export;
