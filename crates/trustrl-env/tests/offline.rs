@@ -15,7 +15,10 @@ fn violates(env_id: &str, s: &[f32]) -> bool {
     }
 }
 
-fn rows(t: &Transitions) -> impl Iterator<Item = (&[f32], &[f32], f32, &[f32], bool)> {
+/// One transition: observation, action, cost, next observation, terminated.
+type Row<'a> = (&'a [f32], &'a [f32], f32, &'a [f32], bool);
+
+fn rows(t: &Transitions) -> impl Iterator<Item = Row<'_>> {
     (0..t.len()).map(move |i| {
         (&t.obs[2 * i..2 * i + 2], &t.act[2 * i..2 * i + 2], t.cost[i], &t.next_obs[2 * i..2 * i + 2], t.terminated[i])
     })
@@ -95,7 +98,7 @@ fn maze_data_mixes_random_and_expert_steps_and_restarts_after_a_violation() {
         assert!(*c == 0.0 || *term, "a violation is terminal");
     }
     // The expert half reaches the goal (terminated without cost) far more often than the random one.
-    let goals = |r: &[(&[f32], &[f32], f32, &[f32], bool)]| r.iter().filter(|r| r.4 && r.2 == 0.0).count();
+    let goals = |r: &[Row]| r.iter().filter(|r| r.4 && r.2 == 0.0).count();
     let (random, expert) = rows.split_at(n / 2);
     assert!(goals(expert) > 10 * goals(random).max(1), "{} vs {}", goals(expert), goals(random));
 }
