@@ -108,3 +108,25 @@ fn an_environment_without_a_generator_is_an_error_naming_those_with_one() {
     let e = constraint_data("CartPole-v1", 100, 0).unwrap_err().to_string();
     assert!(e.contains("CartPole-v1") && e.contains("SafeNavigation-v0, SafeNavigation2-v0, SafePointMaze-v0"), "{e}");
 }
+
+#[test]
+fn the_maze_start_option_picks_the_start_range_and_a_bad_one_is_refused() {
+    let kw = |v: serde_json::Value| {
+        let mut k = trustrl_env::Kwargs::new();
+        k.insert("start".into(), v);
+        k
+    };
+    let mut env = trustrl_env::make_with("SafePointMaze-v0", &kw("easy".into())).unwrap();
+    let mut obs = [0.0f32; 2];
+    for seed in 0..50 {
+        env.reset_into(Some(seed), &mut obs).unwrap();
+        assert!((0.14..=0.22).contains(&obs[0]), "{obs:?}");
+    }
+    let mut env = trustrl_env::make("SafePointMaze-v0").unwrap();
+    env.reset_into(Some(0), &mut obs).unwrap();
+    assert!((-0.22..=-0.13).contains(&obs[0]), "the default is the code's 'h': {obs:?}");
+    for bad in [serde_json::json!("hardest"), serde_json::json!(2)] {
+        let e = trustrl_env::make_with("SafePointMaze-v0", &kw(bad)).err().unwrap().to_string();
+        assert!(e.contains("option `start`") && e.contains("hard, medium, easy, any"), "{e}");
+    }
+}
