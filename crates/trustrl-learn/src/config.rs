@@ -231,8 +231,15 @@ pub struct TrainConfig {
     pub env: trustrl_env::EnvConfig,
     /// Algorithm; required.
     pub algo: Algo,
-    /// Environment steps to train for, in [1, 2^53]; required.
+    /// Environment steps to train for, in [1, 2^53]; required. With `total_episodes` it is the
+    /// hard cap.
     pub total_timesteps: u64,
+    /// Training episodes to train for, in [1, 2^53]: the run ends after the unit in which this many
+    /// training episodes have finished (learners that finish several episodes per unit may log a
+    /// few more), or at `total_timesteps`, whichever comes first. Recovery RL's protocol counts
+    /// episodes, not steps. Default none (only `total_timesteps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub total_episodes: Option<u64>,
     /// Seed of the environments, initialization and sampling (any u64); default 0.
     #[serde(default)]
     pub seed: u64,
@@ -325,6 +332,9 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), LearnError> {
         let k = Keys("");
         k.int("total_timesteps", self.total_timesteps, 1..=MAX_TIMESTEPS)?;
+        if let Some(n) = self.total_episodes {
+            k.int("total_episodes", n, 1..=MAX_TIMESTEPS)?;
+        }
         k.int("eval_episodes", self.eval_episodes as u64, 1..=MAX_EVAL_EPISODES)?;
         // `seed`, `eval_freq` and `checkpoint_freq` mean something at every u64 value.
         match self.algo {
@@ -397,6 +407,7 @@ mod tests {
             ("ddpg", "ddpg.tau=0", "ddpg.tau"),
             ("ppo", "eval_episodes=0", "eval_episodes"),
             ("ppo", "total_timesteps=0", "total_timesteps"),
+            ("ppo", "total_episodes=0", "total_episodes must be an integer in [1, "),
         ];
         for (algo, o, want) in cases {
             let text = BASE.replace("\"ppo\"", &format!("\"{algo}\""));

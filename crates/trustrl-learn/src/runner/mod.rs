@@ -530,7 +530,10 @@ fn drive(
     // A step count `every` comes due when a unit crosses one of its multiples.
     let due = |every: u64, before: u64, now: u64| every > 0 && now / every > before / every;
     let columns = learner.columns();
-    while !learner.finished() {
+    // `total_episodes` ends training like `total_timesteps` does, checked after each unit.
+    let episodes_done =
+        |l: &dyn Learner| cfg.total_episodes.is_some_and(|n| l.stepper().book.episodes.len() as u64 >= n);
+    while !learner.finished() && !episodes_done(learner) {
         let before = learner.timesteps();
         let report = learner.advance()?;
         let now = learner.timesteps();
@@ -594,7 +597,7 @@ fn drive(
         if due(cfg.checkpoint_freq, before, now) {
             save(learner, &mut st, &mut metrics, &mut evals)?;
         }
-        if opts.stop_at.is_some_and(|s| now >= s) && !learner.finished() {
+        if opts.stop_at.is_some_and(|s| now >= s) && !learner.finished() && !episodes_done(learner) {
             save(learner, &mut st, &mut metrics, &mut evals)?;
             return Ok(Outcome::Stopped { timesteps: now });
         }
