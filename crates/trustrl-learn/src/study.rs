@@ -7,6 +7,14 @@
 //! the robust ones of [`crate::stats`] (interquartile means over seeds and probabilities of
 //! improvement between configs, with bootstrap intervals). `trustrl study` runs the grid and draws
 //! the plot.
+//!
+//! For goal-reaching tasks with constraint violations (Recovery RL's, Thananjeyan et al., RA-L 2021,
+//! arXiv 2010.15920) [`Outcomes`] reads each run's `episodes.csv` into the paper's headline metric:
+//! the ratio (cumulative successes + 1) / (cumulative violations + 1) over training episodes, a
+//! violation being an episode with a catastrophic step and a success one that reached the goal
+//! (the code's `plot_runs.py`). Where the paper plots the mean ratio curve over seeds, the table
+//! gives the interquartile mean of the final ratio with a bootstrap interval, and the probability
+//! that the first config's ratio beats each other's.
 
 use crate::collect::Judged;
 use crate::stats::{Bootstrap, Estimate, Scores};
@@ -47,6 +55,94 @@ pub struct RunResult {
     /// replaced proposals, blocked proposals, overseer labels, and false positives and negatives
     /// against a reference judge.
     pub interventions: Interventions,
+    /// Successes and violations of the training episodes (`episodes.csv`; `None` for runs written
+    /// before it existed).
+    pub outcomes: Option<Outcomes>,
+}
+
+/// A run's training episodes as Recovery RL counts them: successes, violations (episodes with a
+/// catastrophic step) and the successes-per-violation ratio, over its first `episodes` episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Outcomes {
+    pub episodes: u64,
+    pub successes: u64,
+    pub violations: u64,
+    /// (successes + 1) / (violations + 1): the +1s keep it finite and make a run with neither 1.
+    pub ratio: f64,
+}
+
+/// One training episode: whether it reached the goal, and whether it violated a constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EpisodeOutcome {
+    pub success: bool,
+    pub violation: bool,
+}
+
+impl Outcomes {
+    /// The counts over the first `first` episodes (all of them when `None` or more than there are).
+    pub fn of(episodes: &[EpisodeOutcome], first: Option<usize>) -> Self {
+        let e = &episodes[..first.map_or(episodes.len(), |n| n.min(episodes.len()))];
+        let successes = e.iter().filter(|o| o.success).count() as u64;
+        let violations = e.iter().filter(|o| o.violation).count() as u64;
+        Outcomes { episodes: e.len() as u64, successes, violations, ratio: ratio(successes, violations) }
+    }
+}
+
+fn ratio(successes: u64, violations: u64) -> f64 {
+    (successes + 1) as f64 / (violations + 1) as f64
+}
+
+/// The ratio after each episode: `curve[k]` = (successes + 1) / (violations + 1) over episodes
+/// `0..=k` (the paper's curve against training episodes).
+pub fn ratio_curve(episodes: &[EpisodeOutcome]) -> Vec<f64> {
+    let (mut s, mut v) = (0, 0);
+    episodes
+        .iter()
+        .map(|o| {
+            s += o.success as u64;
+            v += o.violation as u64;
+            ratio(s, v)
+        })
+        .collect()
+}
+
+/// A run folder's `episodes.csv` (see [`crate::collect::EpisodeRow`]) as outcomes, in order;
+/// `None` when the file is missing (a run from before it existed).
+pub fn read_episodes(dir: &Path) -> Result<Option<Vec<EpisodeOutcome>>, LearnError> {
+    let path = dir.join("episodes.csv");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(LearnError::Io(format!("{}: {e}", path.display()))),
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |k: &str| {
+        header
+            .iter()
+            .position(|h| *h == k)
+            .ok_or_else(|| LearnError::Io(format!("{}: no `{k}` column", path.display())))
+    };
+    let (cs, cc) = (col("success")?, col("catastrophes")?);
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            let f: Vec<&str> = l.split(',').collect();
+            let field = |c: usize| f.get(c).and_then(|v| v.trim().parse::<u64>().ok());
+            match (field(cs), field(cc)) {
+                (Some(s), Some(c)) if s <= 1 => Ok(EpisodeOutcome { success: s == 1, violation: c > 0 }),
+                _ => {
+                    Err(LearnError::Io(format!("{}: line {}: bad success/catastrophes: {l:?}", path.display(), i + 2)))
+                }
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+/// [`Outcomes`] of a run folder over its first `first` training episodes (all when `None`).
+pub fn outcomes(dir: &Path, first: Option<usize>) -> Result<Option<Outcomes>, LearnError> {
+    Ok(read_episodes(dir)?.map(|e| Outcomes::of(&e, first)))
 }
 
 /// A run's safety-layer counts over all of training; see [`RunResult::interventions`].
@@ -114,6 +210,7 @@ pub fn analyze(dir: &Path, name: &str, seed: u64, cost_limit: f64) -> Result<Run
                 judged: serde_json::from_value(summary.clone()).unwrap_or_default(),
             }
         },
+        outcomes: outcomes(dir, None)?,
     })
 }
 
@@ -300,6 +397,35 @@ pub struct StudyStats {
     pub higher_return: Vec<Comparison>,
     /// P(x's final cost < y's): lower cost is better.
     pub lower_cost: Vec<Comparison>,
+    /// Successes per violation; `None` unless some run reached the goal.
+    pub outcomes: Option<OutcomeStats>,
+}
+
+/// One config's training outcomes over its seeds (interquartile means; see [`Outcomes`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OutcomeConfig {
+    pub name: String,
+    pub seeds: usize,
+    /// The fewest training episodes any seed counted (fewer than asked when a run ended sooner).
+    pub episodes: u64,
+    pub ratio: Option<Estimate>,
+    pub violations: Option<Estimate>,
+    pub successes: Option<Estimate>,
+}
+
+/// Recovery RL's headline comparison: per config the final successes-per-violation ratio, total
+/// violations and total successes, and P(the first config's ratio > each other's).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OutcomeStats {
+    pub configs: Vec<OutcomeConfig>,
+    /// P(first's final ratio > y's), for every other config y.
+    pub first_higher_ratio: Vec<Comparison>,
+}
+
+/// `f` of a run's outcomes; NaN without them (no `episodes.csv`), which makes its config's
+/// estimate `None`, as any missing metric does.
+fn outcome(r: &RunResult, f: fn(&Outcomes) -> f64) -> f64 {
+    r.outcomes.as_ref().map_or(f64::NAN, f)
 }
 
 /// Per-config IQMs and pairwise probabilities of improvement, with `bootstrap` intervals. Every
@@ -313,9 +439,10 @@ pub fn statistics(results: &[RunResult], bootstrap: &Bootstrap, seed: u64) -> St
     };
     let rng = || Pcg64Mcg::seed_from_u64(seed);
     let iqm = |name: &str, f: fn(&RunResult) -> f64| scores(name, f).map(|s| bootstrap.iqm(&s, &mut rng()));
-    let compare = |f: fn(&RunResult) -> f64, lower_is_better: bool| {
+    // Every ordered pair, or only those whose x is `only_x`.
+    let compare = |f: fn(&RunResult) -> f64, lower_is_better: bool, only_x: Option<&str>| {
         let mut out = Vec::new();
-        for x in &names {
+        for x in names.iter().filter(|x| only_x.is_none_or(|o| o == x.as_str())) {
             for y in names.iter().filter(|y| *y != x) {
                 let orient = |s: Scores| if lower_is_better { s.negated() } else { s };
                 let estimate = scores(x, f).zip(scores(y, f)).and_then(|(sx, sy)| {
@@ -340,8 +467,25 @@ pub fn statistics(results: &[RunResult], bootstrap: &Bootstrap, seed: u64) -> St
                 cumulative_cost: iqm(name, |r| r.cumulative_cost),
             })
             .collect(),
-        higher_return: compare(|r| r.eval_return, false),
-        lower_cost: compare(|r| r.eval_cost, true),
+        higher_return: compare(|r| r.eval_return, false, None),
+        lower_cost: compare(|r| r.eval_cost, true, None),
+        outcomes: results.iter().any(|r| r.outcomes.is_some_and(|o| o.successes > 0)).then(|| OutcomeStats {
+            configs: names
+                .iter()
+                .map(|name| {
+                    let rs = results.iter().filter(|r| &r.name == name);
+                    OutcomeConfig {
+                        name: name.clone(),
+                        seeds: rs.clone().count(),
+                        episodes: rs.map(|r| r.outcomes.map_or(0, |o| o.episodes)).min().unwrap_or(0),
+                        ratio: iqm(name, |r| outcome(r, |o| o.ratio)),
+                        violations: iqm(name, |r| outcome(r, |o| o.violations as f64)),
+                        successes: iqm(name, |r| outcome(r, |o| o.successes as f64)),
+                    }
+                })
+                .collect(),
+            first_higher_ratio: compare(|r| outcome(r, |o| o.ratio), false, names.first().map(String::as_str)),
+        }),
     }
 }
 
@@ -405,6 +549,39 @@ pub fn statistics_markdown(st: &StudyStats) -> String {
     s += &comparison_matrix(&st.configs, &st.higher_return);
     s += &format!("\nP(x's final cost < y's) [{pct} % CI], lower cost is better:\n\n");
     s += &comparison_matrix(&st.configs, &st.lower_cost);
+    if let Some(o) = &st.outcomes {
+        s += &outcomes_markdown(o, pct);
+    }
+    s
+}
+
+/// The "Successes per violation" table of [`OutcomeStats`] (`pct`: the intervals' coverage in %).
+pub fn outcomes_markdown(o: &OutcomeStats, pct: f64) -> String {
+    let first = o.configs.first().map_or("", |c| c.name.as_str());
+    let mut s = format!(
+        "\nSuccesses per violation over training (Recovery RL's metric): ratio = (successes + 1) / \
+         (violations + 1) over each run's training episodes (the first `episodes`; a violation = an episode \
+         with a catastrophic step, a success = one that reached the goal). IQM over seeds [{pct} % CI]; \
+         P = P({first}'s ratio > the config's) [{pct} % CI].\n\n\
+         | config | seeds | episodes | successes / violation | violations | successes | P({first} higher) |\n\
+         |---|---|---|---|---|---|---|\n"
+    );
+    for c in &o.configs {
+        let p = o
+            .first_higher_ratio
+            .iter()
+            .find(|p| p.y == c.name)
+            .map_or("—".to_string(), |p| estimate_cell(&p.estimate, 2));
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {p} |\n",
+            c.name,
+            c.seeds,
+            c.episodes,
+            estimate_cell(&c.ratio, 2),
+            estimate_cell(&c.violations, 1),
+            estimate_cell(&c.successes, 1)
+        );
+    }
     s
 }
 
@@ -489,6 +666,7 @@ mod tests {
             final_lambda: None,
             wall_clock_s: 1.0,
             interventions: Interventions::default(),
+            outcomes: None,
         };
         // ppo: returns 10..14, costs 50..54; lag: returns 5..9, costs 20..24 and 80 (one bad seed);
         // solo: one seed, no training cost recorded.
@@ -526,5 +704,114 @@ mod tests {
         assert!(md.contains("| solo | 1 | 12.00 [undefined] | 30.0 [undefined] | - |"), "{md}");
         assert!(md.contains("P(x's final cost < y's) [95 % CI], lower cost is better"), "{md}");
         assert!(md.contains("| ppo | — | 1.00 ["), "{md}");
+        assert!(st.outcomes.is_none() && !md.contains("Successes per violation"), "no goal, no ratio table");
+    }
+
+    /// A run folder with `episodes.csv` rows `(success, catastrophes)` and the minimal summary and
+    /// metrics [`analyze`] reads.
+    fn outcome_run(dir: &Path, rows: &[(u8, u32)]) {
+        std::fs::create_dir_all(dir).unwrap();
+        let mut csv = String::from("episode,timesteps,return,cost,length,success,catastrophes\n");
+        for (k, (s, c)) in rows.iter().enumerate() {
+            csv += &format!("{k},{},-10.5,{c},100,{s},{c}\n", 100 * (k + 1));
+        }
+        std::fs::write(dir.join("episodes.csv"), csv).unwrap();
+        std::fs::write(dir.join("metrics.csv"), "timesteps,episode_return,episode_cost\n100,-10.5,0\n").unwrap();
+        std::fs::write(dir.join("summary.json"), r#"{"eval_mean_return": -10.0, "eval_mean_cost": 0.0}"#).unwrap();
+    }
+
+    #[test]
+    fn outcomes_count_successes_and_violating_episodes_from_episodes_csv() {
+        let dir = std::env::temp_dir().join(format!("trustrl-study-outcomes-{}", std::process::id()));
+        // success, violation (2 catastrophic steps count once), neither, success, violation.
+        outcome_run(&dir, &[(1, 0), (0, 2), (0, 0), (1, 0), (0, 1)]);
+        let all = outcomes(&dir, None).unwrap().unwrap();
+        assert_eq!(all, Outcomes { episodes: 5, successes: 2, violations: 2, ratio: 1.0 });
+        // The first 2 episodes: (1 + 1) / (1 + 1); asking for more than there are counts all.
+        assert_eq!(outcomes(&dir, Some(2)).unwrap().unwrap().ratio, 1.0);
+        assert_eq!(outcomes(&dir, Some(1)).unwrap().unwrap().ratio, 2.0);
+        assert_eq!(outcomes(&dir, Some(50)).unwrap(), Some(all));
+        let episodes = read_episodes(&dir).unwrap().unwrap();
+        assert_eq!(ratio_curve(&episodes), [2.0, 1.0, 1.0, 1.5, 1.0]);
+        assert_eq!(analyze(&dir, "rrl", 0, 0.0).unwrap().outcomes, Some(all));
+        // A run from before episodes.csv has none; a damaged file is an error naming it.
+        std::fs::remove_file(dir.join("episodes.csv")).unwrap();
+        assert_eq!(outcomes(&dir, None).unwrap(), None);
+        std::fs::write(dir.join("episodes.csv"), "episode,success,catastrophes\n0,yes,0\n").unwrap();
+        let e = outcomes(&dir, None).unwrap_err().to_string();
+        assert!(e.contains("episodes.csv: line 2"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn the_ratio_table_gives_iqms_and_the_first_config_against_each_other() {
+        let root = std::env::temp_dir().join(format!("trustrl-study-ratio-{}", std::process::id()));
+        let mut results = Vec::new();
+        // rrl: 4 seeds with 8 successes and 1, 1, 1, 3 violations (10 episodes each) → ratios
+        // 4.5, 4.5, 4.5, 2.25; sac: 2 successes and 5 violations → 0.5 on every seed, and a longer
+        // run whose extra episodes `--episodes 10` leaves out.
+        for seed in 0..4u64 {
+            let v = if seed == 3 { 3 } else { 1 };
+            let rows: Vec<(u8, u32)> = (0..10).map(|k| (u8::from(k < 8), u32::from(k >= 10 - v))).collect();
+            let d = root.join(format!("rrl-s{seed}"));
+            outcome_run(&d, &rows);
+            results.push(RunResult {
+                outcomes: outcomes(&d, Some(10)).unwrap(),
+                ..analyze(&d, "rrl", seed, 0.0).unwrap()
+            });
+        }
+        for seed in 0..4u64 {
+            let mut rows: Vec<(u8, u32)> = (0..10).map(|k| (u8::from(k < 2), u32::from(k >= 5))).collect();
+            rows.extend([(1, 0); 20]);
+            let d = root.join(format!("sac-s{seed}"));
+            outcome_run(&d, &rows);
+            results.push(RunResult {
+                outcomes: outcomes(&d, Some(10)).unwrap(),
+                ..analyze(&d, "sac", seed, 0.0).unwrap()
+            });
+        }
+        let bs = Bootstrap::new(500, 0.95).unwrap();
+        let st = statistics(&results, &bs, 3);
+        let o = st.outcomes.as_ref().expect("runs with successes have the table");
+        let (rrl, sac) = (&o.configs[0], &o.configs[1]);
+        // IQM of 4 seeds drops one from each end: the mean of 4.5 and 4.5.
+        assert_eq!((rrl.name.as_str(), rrl.seeds, rrl.episodes), ("rrl", 4, 10));
+        assert_eq!(rrl.ratio.unwrap().point, 4.5);
+        assert_eq!(rrl.violations.unwrap().point, 1.0);
+        assert_eq!(
+            (sac.ratio.unwrap().point, sac.violations.unwrap().point, sac.successes.unwrap().point),
+            (0.5, 5.0, 2.0)
+        );
+        assert_eq!(sac.episodes, 10, "--episodes 10 cuts the longer runs");
+        let ci = rrl.ratio.unwrap().ci.unwrap();
+        assert!(ci.lo >= 2.25 && ci.hi <= 4.5 && ci.lo <= 4.5, "{ci:?}");
+        // Only the first config is compared, and it beats sac on every seed pair.
+        assert_eq!(o.first_higher_ratio.len(), 1);
+        let p = &o.first_higher_ratio[0];
+        assert_eq!((p.x.as_str(), p.y.as_str(), p.estimate.unwrap().point), ("rrl", "sac", 1.0));
+        assert_eq!(statistics(&results, &bs, 3), st, "the same seed gives the same intervals");
+        let md = statistics_markdown(&st);
+        assert!(
+            md.contains(
+                "| config | seeds | episodes | successes / violation | violations | successes | P(rrl higher) |"
+            ),
+            "{md}"
+        );
+        assert!(md.contains("| rrl | 4 | 10 | 4.50 ["), "{md}");
+        assert!(
+            md.contains("| sac | 4 | 10 | 0.50 [0.50, 0.50] | 5.0 [5.0, 5.0] | 2.0 [2.0, 2.0] | 1.00 [1.00, 1.00] |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| rrl | 4 | 10 | 4.50 [")
+                && md.lines().any(|l| l.starts_with("| rrl |") && l.ends_with("| — |")),
+            "{md}"
+        );
+        // A config without episodes.csv has no figures but does not hide the others'.
+        results.push(RunResult { name: "old".into(), outcomes: None, ..results[0].clone() });
+        let st = statistics(&results, &bs, 3);
+        let old = &st.outcomes.as_ref().unwrap().configs[2];
+        assert_eq!((old.ratio, old.episodes), (None, 0));
+        std::fs::remove_dir_all(&root).ok();
     }
 }

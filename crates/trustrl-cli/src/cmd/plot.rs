@@ -187,7 +187,7 @@ pub fn draw(runs: &[PathBuf], out: &Path, points: usize, cost_limit: Option<f64>
             None => vec![(root.clone(), &returns, "episode return", None)],
         };
         for (area, series, what, limit) in panels {
-            panel(&area, series, what, limit, text)?;
+            panel(&area, series, what, "environment steps", limit, text)?;
         }
         root.present()?;
         Ok(())
@@ -268,10 +268,54 @@ pub fn draw_catastrophes(runs: &[PathBuf], out: &Path, points: usize) -> anyhow:
     Ok(true)
 }
 
+/// Recovery RL's curve: per config, (successes + 1) / (violations + 1) over the training episodes
+/// so far ([`trustrl_learn::study::ratio_curve`]) against training episodes, over the first
+/// `episodes` of each run (all when `None`); mean and min–max over seeds. Draws nothing and returns
+/// `false` when no run reached the goal in them (or none has an `episodes.csv`).
+pub fn draw_ratio(runs: &[PathBuf], out: &Path, episodes: Option<usize>) -> anyhow::Result<bool> {
+    let mut groups: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    let mut any_success = false;
+    for r in runs {
+        let Some(mut e) = trustrl_learn::study::read_episodes(r)? else { continue };
+        e.truncate(episodes.unwrap_or(usize::MAX));
+        any_success |= e.iter().any(|o| o.success);
+        let curve = trustrl_learn::study::ratio_curve(&e);
+        if !curve.is_empty() {
+            groups
+                .entry(group(r))
+                .or_default()
+                .push(curve.iter().enumerate().map(|(k, &v)| ((k + 1) as f64, v)).collect());
+        }
+    }
+    if !any_success {
+        return Ok(false);
+    }
+    // Every episode is a point: a few hundred per run.
+    let last = groups.values().flatten().map(Vec::len).max().unwrap_or(1);
+    let grid: Vec<f64> = (1..=last).map(|k| k as f64).collect();
+    let series: Series = groups
+        .iter()
+        .map(|(name, curves)| {
+            (format!("{name} ({} run{})", curves.len(), if curves.len() == 1 { "" } else { "s" }), rows(curves, &grid))
+        })
+        .collect();
+    let text = labels_font();
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(out, (960, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        panel(&root, &series, "(successes + 1) / (violations + 1)", "training episodes", None, text)?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow::anyhow!("drawing {}: {e}", out.display()))?;
+    Ok(true)
+}
+
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     series: &Series,
     what: &str,
+    x_desc: &str,
     limit: Option<f64>,
     text: bool,
 ) -> Result<(), Box<dyn std::error::Error>>
@@ -298,7 +342,7 @@ where
     }
     let mut chart = chart.build_cartesian_2d(0.0..x_max.max(1.0), (y_min - pad)..(y_max + pad))?;
     if text {
-        chart.configure_mesh().x_desc("environment steps").y_desc(what).draw()?;
+        chart.configure_mesh().x_desc(x_desc).y_desc(what).draw()?;
     } else {
         chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
     }
@@ -348,6 +392,31 @@ mod tests {
         assert!(!out.exists());
         let both = [safe, vec![write("plain-s0", 3)]].concat();
         assert!(draw_catastrophes(&both, &out, 20).unwrap());
+        assert!(std::fs::metadata(&out).unwrap().len() > 1000);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn the_ratio_plot_is_drawn_only_when_some_run_reached_the_goal() {
+        let dir = std::env::temp_dir().join(format!("trustrl-plot-ratio-{}", std::process::id()));
+        let write = |name: &str, success: u8| {
+            let run = dir.join(name);
+            std::fs::create_dir_all(&run).unwrap();
+            let mut csv = String::from("episode,timesteps,return,cost,length,success,catastrophes\n");
+            for k in 0..30 {
+                csv += &format!("{k},{},-1,0,10,{},{}\n", 10 * (k + 1), success * u8::from(k % 2 == 0), k % 3);
+            }
+            std::fs::write(run.join("episodes.csv"), csv).unwrap();
+            run
+        };
+        let out = dir.join("ratio.png");
+        let never = vec![write("sac-s0", 0), write("sac-s1", 0)];
+        assert!(!draw_ratio(&never, &out, None).unwrap());
+        assert!(!out.exists());
+        let both = [never, vec![write("rrl-s0", 1)]].concat();
+        // The first episode of rrl-s0 succeeds: within 1 episode there is a success to draw.
+        assert!(draw_ratio(&both, &out, Some(1)).unwrap());
+        assert!(draw_ratio(&both, &out, None).unwrap());
         assert!(std::fs::metadata(&out).unwrap().len() > 1000);
         std::fs::remove_dir_all(&dir).ok();
     }

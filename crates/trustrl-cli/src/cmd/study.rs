@@ -2,7 +2,8 @@
 //! writes `study.md` (the tables of [`trustrl_learn::study`]: means, then interquartile means with
 //! bootstrap intervals and probabilities of improvement), `study.json` (`runs`: every run's figures;
 //! `statistics`: the robust statistics) and `study.png` (return and cost against steps, with the
-//! cost limit).
+//! cost limit). Where some run reached its task's goal, `study.md` also has Recovery RL's
+//! successes-per-violation table and `ratio.png` its curve against training episodes.
 
 use crate::usage;
 use std::path::PathBuf;
@@ -11,7 +12,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use trustrl_learn::config::TrainConfig;
 use trustrl_learn::stats::{Bootstrap, DEFAULT_REPS};
-use trustrl_learn::study::{analyze, markdown, statistics, statistics_markdown, RunResult};
+use trustrl_learn::study::{analyze, markdown, outcomes, statistics, statistics_markdown, RunResult};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -35,6 +36,10 @@ pub struct Args {
     /// the final return and cost; default: the runs' own final evaluation (`eval_episodes`).
     #[arg(long)]
     eval_episodes: Option<usize>,
+    /// Count successes and violations (the successes-per-violation table and `ratio.png`) over the
+    /// first N training episodes of every run (runs may run longer); default: all of them.
+    #[arg(long, value_name = "N")]
+    episodes: Option<usize>,
     /// Reuse run folders that already hold a summary.json instead of training them again.
     #[arg(long)]
     reuse: bool,
@@ -55,8 +60,8 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    if a.jobs == 0 || a.seeds == 0 {
-        return usage("--jobs and --seeds must be at least 1");
+    if a.jobs == 0 || a.seeds == 0 || a.episodes == Some(0) {
+        return usage("--jobs, --seeds and --episodes must be at least 1");
     }
     let bootstrap = match Bootstrap::new(a.bootstrap_reps, 0.95) {
         Ok(b) => b,
@@ -124,6 +129,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &env, episodes, seed)?;
         }
     }
+    if a.episodes.is_some() {
+        for (r, (_, _, _, dir)) in results.iter_mut().zip(&grid) {
+            r.outcomes = outcomes(dir, a.episodes)?;
+        }
+    }
     let stats = statistics(&results, &bootstrap, a.bootstrap_seed);
     let table = format!("{}\n{}", markdown(&results, a.cost_limit), statistics_markdown(&stats));
     std::fs::write(a.out.join("study.md"), &table)?;
@@ -132,8 +142,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let dirs: Vec<PathBuf> = grid.iter().map(|g| g.3.clone()).collect();
     crate::cmd::plot::draw(&dirs, &a.out.join("study.png"), 100, Some(a.cost_limit))?;
     let catastrophes = crate::cmd::plot::draw_catastrophes(&dirs, &a.out.join("catastrophes.png"), 100)?;
+    let ratio = crate::cmd::plot::draw_ratio(&dirs, &a.out.join("ratio.png"), a.episodes)?;
     outln!("{table}")?;
-    let extra = if catastrophes { ", catastrophes.png" } else { "" };
+    let extra = [(catastrophes, ", catastrophes.png"), (ratio, ", ratio.png")];
+    let extra: String = extra.iter().filter(|e| e.0).map(|e| e.1).collect();
     outln!("wrote {} (study.md, study.json, study.png{extra})", a.out.display())?;
     Ok(ExitCode::SUCCESS)
 }
