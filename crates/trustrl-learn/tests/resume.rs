@@ -187,13 +187,11 @@ fn rcpo_and_sac_lag_resume_bitwise() {
 fn a_run_ended_by_total_episodes_resumes_bitwise() {
     // Episodes of at most 100 steps (most end sooner, at a wall): 60 of them end the run well before
     // the 100,000-step cap.
-    let toml = format!(
-        "env = \"SafeNavigation-v0\"\nalgo = \"sac\"\ntotal_timesteps = 100000\ntotal_episodes = 60\n\
-         eval_freq = 400\ncheckpoint_freq = 600\neval_episodes = 2\n\
-         [sac]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\n"
-    );
-    check_resume_is_bitwise("sac-episodes", &toml, 900, true);
-    let cfg = TrainConfig::from_toml(&toml, &[]).unwrap();
+    let toml = "env = \"SafeNavigation-v0\"\nalgo = \"sac\"\ntotal_timesteps = 100000\ntotal_episodes = 60\n\
+                eval_freq = 400\ncheckpoint_freq = 600\neval_episodes = 2\n\
+                [sac]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\n";
+    check_resume_is_bitwise("sac-episodes", toml, 900, true);
+    let cfg = TrainConfig::from_toml(toml, &[]).unwrap();
     let d = dir("sac-episodes-count");
     let Outcome::Finished(s) = run(&cfg, &d, &RunOptions::default(), |_| {}).unwrap() else { panic!("not finished") };
     // One step per unit: the run ends on the step that finishes the 60th episode.
