@@ -290,6 +290,11 @@ pub struct TrainConfig {
     /// The PID Lagrangian and cost limit (when `algo = "ppo_pid_lag"`); defaults Stooke et al.'s.
     #[serde(default)]
     pub pid: crate::constrained::lagrange::PidConfig,
+    /// The safety critic `Q_risk` and its offline data (when `algo` is `recovery_rl` or another
+    /// algorithm with a safety critic); defaults Recovery RL's
+    /// ([`crate::offpolicy::safety_critic::RiskConfig`]).
+    #[serde(default)]
+    pub risk: crate::offpolicy::safety_critic::RiskConfig,
 }
 
 impl TrainConfig {

@@ -8,6 +8,7 @@
 
 pub mod dqn;
 pub mod sac;
+pub mod safety_critic;
 pub mod td3;
 
 use crate::collect::replay::ReplayBuffer;
@@ -288,15 +289,24 @@ impl Critic {
     }
     /// One Adam step on `scale · mean((Q(x) − y)²)` (SAC: 0.5, TD3: 1).
     pub fn update(&mut self, x: &[f32], y: &[f32], scale: f32) -> Result<(), LearnError> {
+        self.update_by(x, |q, dy| {
+            let b = q.len();
+            let mut loss = 0.0f64;
+            for ((d, &qv), &yv) in dy.iter_mut().zip(q).zip(y) {
+                let diff = qv - yv;
+                loss += (diff as f64).powi(2);
+                *d = 2.0 * scale * diff / b as f32;
+            }
+            loss / b as f64
+        })
+    }
+    /// One Adam step on a loss of the network's outputs: `grad(q, dq)` writes `∂loss/∂q` into `dq`
+    /// and returns the loss (kept in [`Critic::loss`]). A head on top of the output (the safety
+    /// critic's sigmoid) is applied there.
+    pub fn update_by(&mut self, x: &[f32], grad: impl FnOnce(&[f32], &mut [f32]) -> f64) -> Result<(), LearnError> {
         let q = self.net.forward(&mut self.ws, x)?;
         let b = q.len();
-        let mut loss = 0.0f64;
-        for ((d, &qv), &yv) in self.dy.iter_mut().zip(q).zip(y) {
-            let diff = qv - yv;
-            loss += (diff as f64).powi(2);
-            *d = 2.0 * scale * diff / b as f32;
-        }
-        self.loss = loss / b as f64;
+        self.loss = grad(q, &mut self.dy[..b]);
         self.net.backward(&mut self.ws, &self.dy[..b], Some(&mut self.grads), None)?;
         self.adam.step(&mut self.net.params, &self.grads);
         Ok(())
