@@ -203,6 +203,10 @@ pub enum Algo {
     /// SAC with a cost critic and a Lagrange multiplier (`[sac]` and `[lagrange]`).
     #[serde(rename = "sac_lag")]
     SacLag,
+    /// Recovery RL: SAC gated by a safety critic, with a recovery policy (`[sac]`, `[risk]`,
+    /// `[recovery]`; [`crate::offpolicy::recovery`]).
+    #[serde(rename = "recovery_rl")]
+    RecoveryRl,
 }
 
 impl Algo {
@@ -295,6 +299,10 @@ pub struct TrainConfig {
     /// ([`crate::offpolicy::safety_critic::RiskConfig`]).
     #[serde(default)]
     pub risk: crate::offpolicy::safety_critic::RiskConfig,
+    /// The recovery policy (when `algo = "recovery_rl"`); defaults Recovery RL's
+    /// ([`crate::offpolicy::recovery::RecoveryConfig`]).
+    #[serde(default)]
+    pub recovery: crate::offpolicy::recovery::RecoveryConfig,
 }
 
 impl TrainConfig {
@@ -344,6 +352,9 @@ impl TrainConfig {
             Algo::Sac => self.sac.validate(),
             Algo::Td3 => self.td3.validate(),
             Algo::Ddpg => self.ddpg.validate(),
+            Algo::RecoveryRl => {
+                self.sac.validate().and(self.risk.validate()).and(self.recovery.validate(self.risk.batch_size))
+            }
         }
     }
 

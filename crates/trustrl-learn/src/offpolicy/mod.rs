@@ -7,6 +7,7 @@
 //! (SAC, Haarnoja et al. 2018, and SAC-Lag), [`td3`] (TD3, Fujimoto et al. 2018, and DDPG).
 
 pub mod dqn;
+pub mod recovery;
 pub mod sac;
 pub mod safety_critic;
 pub mod td3;
@@ -177,7 +178,12 @@ impl Collector {
     /// Steps with the `[-1, 1]` action `unit`, stores the transition, resets at episode ends.
     /// Returns whether an episode ended.
     pub fn step(&mut self, unit: &[f32]) -> Result<bool, LearnError> {
-        self.scale.to_env(unit, &mut self.env_action);
+        self.step_with(unit, unit)
+    }
+    /// [`Collector::step`] executing `executed` and storing `stored` (Recovery RL stores the task
+    /// policy's proposal where its recovery policy acted).
+    pub fn step_with(&mut self, executed: &[f32], stored: &[f32]) -> Result<bool, LearnError> {
+        self.scale.to_env(executed, &mut self.env_action);
         let envs = &mut self.stepper;
         envs.step(VecActions::Continuous(&self.env_action))?;
         self.t += 1;
@@ -188,7 +194,7 @@ impl Collector {
                 self.scale.to_unit(a, &mut self.env_action);
                 &self.env_action[..]
             }
-            _ => unit,
+            _ => stored,
         };
         self.buf.push(&self.obs, stored, r, c, envs.next_obs(0), envs.flags(0));
         self.obs.copy_from_slice(envs.obs());

@@ -237,6 +237,28 @@ impl Sac {
     }
 }
 
+/// What runs beside a SAC run's environment steps (Recovery RL's switch, [`crate::offpolicy::recovery`]):
+/// it may execute another action in place of the policy's proposal, and it sees every transition.
+/// The defaults execute the proposal and do nothing.
+pub trait StepHook {
+    /// Writes into `executed` the `[-1, 1]` action to execute at `obs` in place of the policy's
+    /// `proposed` one and returns true, or returns false to execute the proposal.
+    fn choose(&mut self, sac: &Sac, obs: &[f32], proposed: &[f32], executed: &mut [f32]) -> Result<bool, LearnError> {
+        let _ = (sac, obs, proposed, executed);
+        Ok(false)
+    }
+    /// After every step, which executed `executed` (the collector's stepper holds its cost, next
+    /// observation and flags; the replay buffer got the proposal).
+    fn observed(&mut self, sac: &Sac, collector: &Collector, executed: &[f32]) -> Result<(), LearnError> {
+        let _ = (sac, collector, executed);
+        Ok(())
+    }
+}
+
+/// Plain SAC: no hook.
+struct NoHook;
+impl StepHook for NoHook {}
+
 /// Minibatch memory of a SAC run (rewritten every gradient step).
 struct Scratch {
     ws_pi: Workspace<f32>,
@@ -259,6 +281,7 @@ struct Scratch {
     d_action: Vec<f32>,
     grads: Vec<f32>,
     unit: Vec<f32>,
+    executed: Vec<f32>,
 }
 
 /// A SAC training run in progress, advanced one `train_freq` block (and its training phase) at a time.
@@ -308,6 +331,7 @@ impl SacRun {
             d_action: vec![0.0; a],
             grads: vec![0.0; agent.actor.num_params()],
             unit: vec![0.0; a],
+            executed: vec![0.0; a],
         };
         Ok(SacRun {
             agent,
@@ -355,6 +379,13 @@ impl SacRun {
     /// Steps the environment to the next multiple of `train_freq` (or the end), then trains if
     /// learning has started.
     pub fn iterate(&mut self) -> Result<Option<SacStats>, LearnError> {
+        self.iterate_with(&mut NoHook)
+    }
+
+    /// [`SacRun::iterate`] with `hook` choosing the executed actions (the proposal is what the
+    /// replay buffer stores, with the environment's reward); a replaced step counts as an
+    /// intervention of the run.
+    pub fn iterate_with(&mut self, hook: &mut dyn StepHook) -> Result<Option<SacStats>, LearnError> {
         let c = self.agent.cfg.clone();
         let a = self.agent.act_dim;
         loop {
@@ -373,7 +404,12 @@ impl SacRun {
                 self.s.unit.copy_from_slice(&smp.action);
                 self.s.pi[0] = smp;
             }
-            if self.collector.step(&self.s.unit)? {
+            let replaced = hook.choose(&self.agent, &self.collector.obs, &self.s.unit, &mut self.s.executed)?;
+            let executed = if replaced { &self.s.executed } else { &self.s.unit };
+            let done = self.collector.step_with(executed, &self.s.unit)?;
+            self.collector.stepper.book.interventions += replaced as u64;
+            hook.observed(&self.agent, &self.collector, executed)?;
+            if done {
                 self.held = 0;
             }
             let t = self.collector.t;

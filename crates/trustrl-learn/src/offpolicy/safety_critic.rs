@@ -200,6 +200,25 @@ pub fn sigmoid(z: f32) -> f32 {
     1.0 / (1.0 + (-z).exp())
 }
 
+/// `max(σ(z1), σ(z2))` of `critics` at one `(obs, unit_act)`, in the memory of
+/// [`SafetyCritic::workspace`].
+pub fn risk_of(
+    critics: &[Critic],
+    ws: &mut Workspace<f32>,
+    x: &mut [f32],
+    obs: &[f32],
+    unit_act: &[f32],
+) -> Result<f32, LearnError> {
+    let d = obs.len();
+    x[..d].copy_from_slice(obs);
+    x[d..].copy_from_slice(unit_act);
+    let mut r = f32::NEG_INFINITY;
+    for c in critics {
+        r = r.max(sigmoid(c.net.forward(ws, x)?[0]));
+    }
+    Ok(r)
+}
+
 /// Twin sigmoid critics `Q_risk`, their targets and Adams, and minibatch memory.
 pub struct SafetyCritic {
     pub cfg: RiskConfig,
@@ -262,13 +281,11 @@ impl SafetyCritic {
 
     /// `risk(s, a) = max(Q1, Q2)(s, a)` for one observation and `[-1, 1]` action.
     pub fn risk(&mut self, obs: &[f32], unit_act: &[f32]) -> Result<f32, LearnError> {
-        self.x1[..self.obs_dim].copy_from_slice(obs);
-        self.x1[self.obs_dim..].copy_from_slice(unit_act);
-        let mut r = f32::NEG_INFINITY;
-        for c in &self.critics {
-            r = r.max(sigmoid(c.net.forward(&mut self.ws1, &self.x1)?[0]));
-        }
-        Ok(r)
+        risk_of(&self.critics, &mut self.ws1, &mut self.x1, obs, unit_act)
+    }
+    /// A one-row workspace for [`risk_of`] (evaluation, which has the critic shared).
+    pub fn workspace(&self) -> (Workspace<f32>, Vec<f32>) {
+        (self.critics[0].net.workspace(1), vec![0.0; self.obs_dim + self.act_dim])
     }
     /// Whether `risk(s, a) > eps_risk` (Recovery RL's switch; `experiment.py:555`).
     pub fn unsafe_action(&mut self, obs: &[f32], unit_act: &[f32]) -> Result<bool, LearnError> {

@@ -5,7 +5,9 @@ use super::Learner;
 use crate::config::{Algo, TrainConfig};
 use crate::constrained::lagrange::{Lagrange, Multiplier, PidLagrangian};
 use crate::offpolicy::dqn::{Dqn, DqnRun};
+use crate::offpolicy::recovery::RecoveryRun;
 use crate::offpolicy::sac::{Sac, SacRun};
+use crate::offpolicy::safety_critic::SafetyCritic;
 use crate::offpolicy::td3::{Td3, Td3Run};
 use crate::onpolicy::ppo::{Penalty, Ppo, PpoRun};
 use crate::onpolicy::reinforce::{Reinforce, ReinforceRun};
@@ -112,6 +114,13 @@ fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, Lea
                 _ => TdTarget::ExpectedSarsa,
             };
             Box::new(TabularRun::new(target, &cfg.tabular, env, total, seed)?)
+        }
+        Algo::RecoveryRl => {
+            let (obs_dim, act_dim) = continuous_dims(env)?;
+            let data = cfg.risk.load_dataset("recovery_rl", obs_dim, act_dim)?;
+            let sac = Sac::new(cfg.sac.clone(), obs_dim, act_dim, seed)?;
+            let critic = SafetyCritic::new(cfg.risk.clone(), obs_dim, act_dim, seed)?;
+            Box::new(RecoveryRun::new(sac, critic, &cfg.recovery, &data, env, total, seed)?)
         }
     })
 }

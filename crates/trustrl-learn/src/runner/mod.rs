@@ -126,6 +126,9 @@ pub enum Greedy<'a> {
     /// A network policy (exported as `policy.json` + `policy.safetensors`).
     Policy(Policy),
     Table(&'a QTable),
+    /// A policy no single network expresses (Recovery RL's task actor, switch and recovery
+    /// policy): evaluated, not exported (the run writes no `policy.json`).
+    Actor(Box<dyn crate::policy::Actor + 'a>),
 }
 
 impl Greedy<'_> {
@@ -142,6 +145,7 @@ impl Greedy<'_> {
                 });
                 evaluate(&mut actor, env, episodes, seed)
             }
+            Greedy::Actor(actor) => evaluate(actor.as_mut(), env, episodes, seed),
         }
     }
 }
