@@ -182,3 +182,52 @@ fn rcpo_and_sac_lag_resume_bitwise() {
     );
     check_resume_is_bitwise("sac_lag", &toml, 1234, true);
 }
+
+/// A tiny Navigation 1 dataset in a file of its own (`seed` varies its transitions).
+fn tiny_nav_dataset(name: &str, seed: u32) -> PathBuf {
+    let mut t = trustrl_env::offline::Transitions::new(2, 2);
+    for i in 0..200u32 {
+        let (x, y) = (-50.0 + (i * 7 % 100) as f32, -4.5 + (i * 13 + seed) as f32 % 9.0);
+        let a = [((i % 5) as f32 - 2.0) / 2.0, ((i % 3) as f32 - 1.0)];
+        let next = [x + a[0], y + a[1]];
+        let c = next[1].abs() >= 5.0;
+        t.push(&[x, y], &a, c as u8 as f32, &next, c);
+    }
+    let d = trustrl_learn::offline::Dataset::new("SafeNavigation-v0", "test", seed as u64, t).unwrap();
+    let path = std::env::temp_dir().join(format!("trustrl-resume-{name}-{}.safetensors", std::process::id()));
+    d.save(&path, true).unwrap();
+    path
+}
+
+fn recovery_rl_toml(data: &Path) -> String {
+    format!(
+        "env = \"SafeNavigation-v0\"\nalgo = \"recovery_rl\"\ntotal_timesteps = 3000\n{EVERY}\
+         [sac]\nhidden = [32]\nlearning_starts = 500\nbatch_size = 32\n\
+         [risk]\nhidden = [32]\nbatch_size = 32\npretrain_steps = 50\neps_risk = 0.2\noffline_data = \"{}\"\n\
+         [recovery]\nhidden = [32]\n",
+        data.display()
+    )
+}
+
+#[test]
+fn recovery_rl_resumes_bitwise_with_its_critic_policy_and_buffers() {
+    let data = tiny_nav_dataset("recovery-data", 0);
+    check_resume_is_bitwise("recovery_rl", &recovery_rl_toml(&data), 1234, true);
+    let _ = std::fs::remove_file(&data);
+}
+
+#[test]
+fn recovery_rl_refuses_to_resume_on_another_dataset() {
+    let data = tiny_nav_dataset("recovery-swap", 0);
+    let cfg = TrainConfig::from_toml(&recovery_rl_toml(&data), &[]).unwrap();
+    let out = dir("recovery-swap-run");
+    let stopped = run(&cfg, &out, &RunOptions { stop_at: Some(800), ..Default::default() }, |_| {}).unwrap();
+    assert!(matches!(stopped, Outcome::Stopped { .. }), "{stopped:?}");
+    // The same path, other transitions.
+    let other = tiny_nav_dataset("recovery-swap", 5);
+    assert_eq!(other, data);
+    let e = run(&cfg, &out, &RunOptions { resume: true, ..Default::default() }, |_| {}).unwrap_err().to_string();
+    assert!(e.contains("risk.offline_data") && e.contains("digest"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&data);
+}
