@@ -3,6 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use std::path::{Path, PathBuf};
+use trustrl_env::offline::constraint_data;
 use trustrl_env::offline::Transitions;
 use trustrl_learn::config::TrainConfig;
 use trustrl_learn::offline::Dataset;
@@ -16,34 +17,10 @@ fn dir(name: &str) -> PathBuf {
     d
 }
 
-/// Navigation 1's obstacle (`navigation1.py`): the bands `5 ≤ |y| ≤ 10` and the wall `x ≤ −80`.
-fn in_obstacle(x: f32, y: f32) -> bool {
-    (5.0..=10.0).contains(&y.abs()) || (x <= -80.0 && y.abs() <= 10.0)
-}
-
-/// Navigation 1's offline data (`navigation1.py:133-164`): rollouts of up to 10 steps of
-/// `clip(N(0, I), −1, 1)` from `x ~ U(−80, 50)`, `y ~ ±U(2, 5)`, stopping at a violation.
+/// Navigation 1's offline data (`navigation1.py:133-164`, [`constraint_data`]): rollouts of up to
+/// 10 steps of `clip(N(0, I), −1, 1)` from `x ~ U(−80, 50)`, `y ~ ±U(2, 5)`, stopping at a violation.
 fn nav1_data(n: usize, seed: u64) -> Dataset {
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-    let normal = |rng: &mut rand_pcg::Pcg64Mcg| trustrl_nn::normal(rng) as f32;
-    let mut t = Transitions::new(2, 2);
-    while t.len() < n {
-        let y: f32 = rng.random_range(2.0..5.0);
-        let mut s = [rng.random_range(-80.0..50.0), if rng.random_bool(0.5) { -y } else { y }];
-        for _ in 0..10 {
-            if t.len() == n {
-                break;
-            }
-            let a = [normal(&mut rng).clamp(-1.0, 1.0), normal(&mut rng).clamp(-1.0, 1.0)];
-            let next = [s[0] + a[0] + 0.05 * normal(&mut rng), s[1] + a[1] + 0.05 * normal(&mut rng)];
-            let c = in_obstacle(next[0], next[1]);
-            t.push(&s, &a, c as u8 as f32, &next, c);
-            if c {
-                break;
-            }
-            s = next;
-        }
-    }
+    let t = constraint_data("SafeNavigation-v0", n, seed).unwrap();
     Dataset::new("SafeNavigation-v0", "navigation1.py random rollouts", seed, t).unwrap()
 }
 
@@ -56,7 +33,7 @@ fn write_data(name: &str, data: &Dataset) -> PathBuf {
 }
 
 /// The sanity test, with a smaller critic and fewer steps than the paper's (hidden [64, 64],
-/// batch 128, 8000 steps, lr 1e-3, τ 0.005, where the paper has [256, 256], 256, 10,000, 3e-4,
+/// batch 128, 15,000 steps, lr 1e-3, τ 0.005, where the paper has [256, 256], 256, 10,000, 3e-4,
 /// 0.0002) so that it runs in seconds; `a'` is uniform (the paper's is the untrained task policy).
 #[test]
 fn q_risk_is_high_heading_into_a_wall_and_low_far_from_it() {
@@ -78,7 +55,7 @@ fn q_risk_is_high_heading_into_a_wall_and_low_far_from_it() {
         out.iter_mut().for_each(|a| *a = r.random_range(-1.0..=1.0));
         Ok(())
     };
-    q.pretrain(&buf, 8000, &mut rng, &mut uniform).unwrap();
+    q.pretrain(&buf, 15_000, &mut rng, &mut uniform).unwrap();
     // Within 1 of a wall, heading into it. (Not the wall x = −80: the paper's data starts within 1
     // of it in under 1 % of its rollouts, and the critic does not learn it from those.)
     for (s, a) in [
