@@ -353,6 +353,10 @@ impl TrainConfig {
             Algo::Td3 => self.td3.validate(),
             Algo::Ddpg => self.ddpg.validate(),
             Algo::RecoveryRl => {
+                if self.keep_best {
+                    // Its deployed policy (task actor, switch, recovery policy) is not one network to keep.
+                    return Err(LearnError::Config("keep_best is not supported by recovery_rl".into()));
+                }
                 self.sac.validate().and(self.risk.validate()).and(self.recovery.validate(self.risk.batch_size))
             }
         }
