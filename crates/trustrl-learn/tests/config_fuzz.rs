@@ -23,6 +23,9 @@ fn shipped() -> Vec<(String, String)> {
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read_to_string(&p).unwrap()))
+        // Configs that pre-train on an offline dataset (`risk.offline_data`) need its file, which
+        // the repository does not ship; their bad inputs are tested in tests/recovery.rs.
+        .filter(|(_, text)| !text.contains("offline_data"))
         .collect();
     out.sort();
     assert!(out.len() >= 20, "found {} configs", out.len());
