@@ -203,6 +203,10 @@ pub enum Algo {
     /// SAC with a cost critic and a Lagrange multiplier (`[sac]` and `[lagrange]`).
     #[serde(rename = "sac_lag")]
     SacLag,
+    /// Recovery RL: SAC gated by a safety critic, with a recovery policy (`[sac]`, `[risk]`,
+    /// `[recovery]`; [`crate::offpolicy::recovery`]).
+    #[serde(rename = "recovery_rl")]
+    RecoveryRl,
 }
 
 impl Algo {
@@ -297,6 +301,15 @@ pub struct TrainConfig {
     /// The PID Lagrangian and cost limit (when `algo = "ppo_pid_lag"`); defaults Stooke et al.'s.
     #[serde(default)]
     pub pid: crate::constrained::lagrange::PidConfig,
+    /// The safety critic `Q_risk` and its offline data (when `algo` is `recovery_rl` or another
+    /// algorithm with a safety critic); defaults Recovery RL's
+    /// ([`crate::offpolicy::safety_critic::RiskConfig`]).
+    #[serde(default)]
+    pub risk: crate::offpolicy::safety_critic::RiskConfig,
+    /// The recovery policy (when `algo = "recovery_rl"`); defaults Recovery RL's
+    /// ([`crate::offpolicy::recovery::RecoveryConfig`]).
+    #[serde(default)]
+    pub recovery: crate::offpolicy::recovery::RecoveryConfig,
 }
 
 impl TrainConfig {
@@ -349,6 +362,13 @@ impl TrainConfig {
             Algo::Sac => self.sac.validate(),
             Algo::Td3 => self.td3.validate(),
             Algo::Ddpg => self.ddpg.validate(),
+            Algo::RecoveryRl => {
+                if self.keep_best {
+                    // Its deployed policy (task actor, switch, recovery policy) is not one network to keep.
+                    return Err(LearnError::Config("keep_best is not supported by recovery_rl".into()));
+                }
+                self.sac.validate().and(self.risk.validate()).and(self.recovery.validate(self.risk.batch_size))
+            }
         }
     }
 

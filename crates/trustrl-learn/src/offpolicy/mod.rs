@@ -7,7 +7,9 @@
 //! (SAC, Haarnoja et al. 2018, and SAC-Lag), [`td3`] (TD3, Fujimoto et al. 2018, and DDPG).
 
 pub mod dqn;
+pub mod recovery;
 pub mod sac;
+pub mod safety_critic;
 pub mod td3;
 
 use crate::collect::replay::ReplayBuffer;
@@ -176,7 +178,12 @@ impl Collector {
     /// Steps with the `[-1, 1]` action `unit`, stores the transition, resets at episode ends.
     /// Returns whether an episode ended.
     pub fn step(&mut self, unit: &[f32]) -> Result<bool, LearnError> {
-        self.scale.to_env(unit, &mut self.env_action);
+        self.step_with(unit, unit)
+    }
+    /// [`Collector::step`] executing `executed` and storing `stored` (Recovery RL stores the task
+    /// policy's proposal where its recovery policy acted).
+    pub fn step_with(&mut self, executed: &[f32], stored: &[f32]) -> Result<bool, LearnError> {
+        self.scale.to_env(executed, &mut self.env_action);
         let envs = &mut self.stepper;
         envs.step(VecActions::Continuous(&self.env_action))?;
         self.t += 1;
@@ -187,7 +194,7 @@ impl Collector {
                 self.scale.to_unit(a, &mut self.env_action);
                 &self.env_action[..]
             }
-            _ => unit,
+            _ => stored,
         };
         self.buf.push(&self.obs, stored, r, c, envs.next_obs(0), envs.flags(0));
         self.obs.copy_from_slice(envs.obs());
@@ -288,15 +295,24 @@ impl Critic {
     }
     /// One Adam step on `scale · mean((Q(x) − y)²)` (SAC: 0.5, TD3: 1).
     pub fn update(&mut self, x: &[f32], y: &[f32], scale: f32) -> Result<(), LearnError> {
+        self.update_by(x, |q, dy| {
+            let b = q.len();
+            let mut loss = 0.0f64;
+            for ((d, &qv), &yv) in dy.iter_mut().zip(q).zip(y) {
+                let diff = qv - yv;
+                loss += (diff as f64).powi(2);
+                *d = 2.0 * scale * diff / b as f32;
+            }
+            loss / b as f64
+        })
+    }
+    /// One Adam step on a loss of the network's outputs: `grad(q, dq)` writes `∂loss/∂q` into `dq`
+    /// and returns the loss (kept in [`Critic::loss`]). A head on top of the output (the safety
+    /// critic's sigmoid) is applied there.
+    pub fn update_by(&mut self, x: &[f32], grad: impl FnOnce(&[f32], &mut [f32]) -> f64) -> Result<(), LearnError> {
         let q = self.net.forward(&mut self.ws, x)?;
         let b = q.len();
-        let mut loss = 0.0f64;
-        for ((d, &qv), &yv) in self.dy.iter_mut().zip(q).zip(y) {
-            let diff = qv - yv;
-            loss += (diff as f64).powi(2);
-            *d = 2.0 * scale * diff / b as f32;
-        }
-        self.loss = loss / b as f64;
+        self.loss = grad(q, &mut self.dy[..b]);
         self.net.backward(&mut self.ws, &self.dy[..b], Some(&mut self.grads), None)?;
         self.adam.step(&mut self.net.params, &self.grads);
         Ok(())
