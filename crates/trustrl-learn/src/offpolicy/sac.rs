@@ -71,6 +71,10 @@ pub struct SacConfig {
     /// that exploration is correlated in time, as SB3's gSDE with `sde_sample_freq` is; at least 1;
     /// default 1 (independent noise each step, plain SAC).
     pub noise_repeat: u64,
+    /// Recovery RL's reward-penalty baseline ("RP"): the reward the critics learn is
+    /// `r − cost_penalty·cost` (the logged episode return stays the environment's), in [0, 1e6];
+    /// default 0 (plain SAC, bit for bit).
+    pub cost_penalty: f64,
 }
 
 impl Default for SacConfig {
@@ -91,6 +95,7 @@ impl Default for SacConfig {
             hidden: vec![256, 256],
             threads: 2,
             noise_repeat: 1,
+            cost_penalty: 0.0,
         }
     }
 }
@@ -113,7 +118,8 @@ impl SacConfig {
         k.opt_float("target_entropy", self.target_entropy, SIGNED)?;
         k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)?;
         k.int("threads", self.threads as u64, 1..=2)?;
-        k.int("noise_repeat", self.noise_repeat, 1..=u64::MAX)
+        k.int("noise_repeat", self.noise_repeat, 1..=u64::MAX)?;
+        k.float("cost_penalty", self.cost_penalty, NON_NEGATIVE)
     }
 }
 
@@ -451,8 +457,13 @@ impl SacRun {
         let x_next = &s.x_next;
         for_each_critic(&mut agent.critics, parallel, |cr| cr.target_q(x_next))?;
         let (q0, q1) = (&agent.critics[0].q_next, &agent.critics[1].q_next);
+        let penalty = c.cost_penalty as f32;
         for j in 0..b {
-            let (r, term) = buf.reward_terminated(s.idx[j]);
+            let (mut r, term) = buf.reward_terminated(s.idx[j]);
+            // RP: skipped at 0 so that plain SAC's arithmetic is untouched.
+            if penalty > 0.0 {
+                r -= penalty * buf.cost(s.idx[j]);
+            }
             let v_next = q0[j].min(q1[j]) - alpha as f32 * s.next_pi[j].log_prob;
             s.y[j] = r + if term { 0.0 } else { c.gamma as f32 * v_next };
         }
