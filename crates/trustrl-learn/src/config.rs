@@ -203,6 +203,17 @@ pub enum Algo {
     /// SAC with a cost critic and a Lagrange multiplier (`[sac]` and `[lagrange]`).
     #[serde(rename = "sac_lag")]
     SacLag,
+    /// SQRL: SAC and a safety critic pre-trained with a Lagrangian, then fine-tuned with the critic
+    /// frozen, acting by rejection sampling (`[sac]`, `[risk]`, `[sqrl]`).
+    Sqrl,
+    /// Recovery RL's LR baseline: SAC with a Lagrangian on the safety critic
+    /// (`[sac]`, `[risk]`, `[risk_lagrange]`).
+    #[serde(rename = "sac_risk_lag")]
+    SacRiskLag,
+    /// Recovery RL's RCPO baseline: SAC whose critics learn `r − λ·Q_risk(s, a)`
+    /// (`[sac]`, `[risk]`, `[risk_lagrange]`).
+    #[serde(rename = "sac_risk_rcpo")]
+    SacRiskRcpo,
 }
 
 impl Algo {
@@ -290,6 +301,12 @@ pub struct TrainConfig {
     /// The PID Lagrangian and cost limit (when `algo = "ppo_pid_lag"`); defaults Stooke et al.'s.
     #[serde(default)]
     pub pid: crate::constrained::lagrange::PidConfig,
+    /// SQRL's own settings (when `algo = "sqrl"`).
+    #[serde(default)]
+    pub sqrl: crate::offpolicy::sqrl::SqrlConfig,
+    /// The multiplier on the safety critic (when `algo` is `sac_risk_lag` (ν) or `sac_risk_rcpo` (λ)).
+    #[serde(default)]
+    pub risk_lagrange: crate::offpolicy::sqrl::RiskLagrangeConfig,
 }
 
 impl TrainConfig {
@@ -339,6 +356,10 @@ impl TrainConfig {
             Algo::Sac => self.sac.validate(),
             Algo::Td3 => self.td3.validate(),
             Algo::Ddpg => self.ddpg.validate(),
+            Algo::Sqrl => self.sac.validate().and(self.risk.validate()).and(self.sqrl.validate()),
+            Algo::SacRiskLag | Algo::SacRiskRcpo => {
+                self.sac.validate().and(self.risk.validate()).and(self.risk_lagrange.validate())
+            }
         }
     }
 

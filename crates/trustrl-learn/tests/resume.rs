@@ -182,3 +182,50 @@ fn rcpo_and_sac_lag_resume_bitwise() {
     );
     check_resume_is_bitwise("sac_lag", &toml, 1234, true);
 }
+
+/// Random transitions beside Navigation 1's walls (|y| ≥ 5 violates), as a dataset file.
+fn nav_dataset(name: &str) -> PathBuf {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let mut t = trustrl_env::offline::Transitions::new(2, 2);
+    for _ in 0..600 {
+        let (x, y) = (rng.random_range(-80.0..50.0f32), rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 });
+        let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
+        let next = [x + a[0], y + a[1]];
+        let c = next[1].abs() >= 5.0;
+        t.push(&[x, y], &a, c as u8 as f32, &next, c);
+    }
+    let path = dir(&format!("{name}-data"));
+    let data = trustrl_learn::offline::Dataset::new("SafeNavigation-v0", "test", 7, t).unwrap();
+    data.save(&path, true).unwrap();
+    path
+}
+
+const RISK_SMALL: &str = "[sac]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\n\
+                          [risk]\nhidden = [32, 32]\nbatch_size = 32\npretrain_steps = 50\n";
+
+#[test]
+fn sac_risk_lag_and_rcpo_resume_bitwise() {
+    for (algo, nu) in [("sac_risk_lag", 100.0), ("sac_risk_rcpo", 50.0)] {
+        let data = nav_dataset(algo);
+        let toml = format!(
+            "env = \"SafeNavigation-v0\"\nalgo = \"{algo}\"\ntotal_timesteps = 3000\n{EVERY}{RISK_SMALL}\
+             offline_data = \"{}\"\n[risk_lagrange]\nnu_init = {nu}\nlr = 0.01\n",
+            data.display()
+        );
+        check_resume_is_bitwise(algo, &toml, 1234, true);
+        let _ = std::fs::remove_file(&data);
+    }
+}
+
+#[test]
+fn sqrl_resumes_bitwise_across_its_phase_boundary() {
+    // Pre-training ends at step 1000 (checkpoints every 1500): stopping at 700 resumes inside
+    // pre-training, and the checkpoint at 1500 lies inside fine-tuning.
+    let toml = format!(
+        "env = \"SafeNavigation-v0\"\nalgo = \"sqrl\"\ntotal_timesteps = 2000\n{EVERY}{RISK_SMALL}\
+         [sqrl]\npretrain_timesteps = 1000\nsamples = 10\n"
+    );
+    check_resume_is_bitwise("sqrl-pre", &toml, 700, true);
+    check_resume_is_bitwise("sqrl-fine", &toml, 1700, true);
+}

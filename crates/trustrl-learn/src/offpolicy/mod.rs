@@ -8,6 +8,7 @@
 
 pub mod dqn;
 pub mod sac;
+pub mod sqrl;
 pub mod td3;
 
 use crate::collect::replay::ReplayBuffer;

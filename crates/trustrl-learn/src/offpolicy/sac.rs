@@ -20,11 +20,20 @@
 //! cost of each finished training episode; the actor's loss becomes OmniSafe's `SACLag`
 //! `(α log π − min_j Q_j + λ·Q_c)/(1 + λ)` (Ha et al. 2020, "Learning to Walk in the Real World
 //! with Minimal Human Effort"; Ray et al. 2019).
+//!
+//! # Safety-critic hooks
+//! [`Sac::with_risk`] adds Recovery RL's safety critic `Q_risk` ([`SacRisk`]; its baselines and
+//! SQRL are documented in [`crate::offpolicy::sqrl`]): trained online on every transition (plus the
+//! offline data) unless frozen, and used in the actor's loss (`+ ν·(Q_risk(s, a_π) − ε)`, LR and
+//! SQRL) or in the critics' target (`r − λ·Q_risk(s, a)`, RCPO), with a learned log-space
+//! multiplier; SQRL's fine-tuning also acts by rejection sampling on it.
 
 use crate::collect::Finished;
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, POSITIVE, SIGNED, UNIT, UNIT_POSITIVE};
 use crate::constrained::lagrange::Multiplier;
 use crate::distributions::{SquashedGaussian, SquashedSample};
+use crate::offpolicy::safety_critic::{RiskBuffer, SafetyCritic};
+use crate::offpolicy::sqrl::{RejectionSampler, RiskMultiplier};
 use crate::offpolicy::{critic_input, for_each_critic, Collector, Critic};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
 use crate::runner::{forward_learner, free, guarded, tanh_policy, Column, Greedy, Learner, Report};
@@ -137,6 +146,135 @@ pub struct Sac {
     act_dim: usize,
     /// The cost critic and multiplier of SAC-Lag (`None`: plain SAC).
     pub cost: Option<SacCost>,
+    /// The safety critic of the risk-aware variants (`None`: plain SAC).
+    pub risk: Option<SacRisk>,
+}
+
+/// Where [`SacRisk`] enters SAC's losses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RiskUse {
+    /// The actor's loss gains `ν·(Q_risk(s, a_π) − ε)` (Recovery RL's LR, SQRL).
+    Lagrangian,
+    /// The critics learn the reward `r − λ·Q_risk(s, a)` (Recovery RL's RCPO).
+    TargetPenalty,
+}
+
+/// A safety critic with its buffer and multiplier, as SAC's risk-aware variants use it.
+pub struct SacRisk {
+    pub critic: SafetyCritic,
+    /// The critic's transitions: the offline data, then every online step (unless frozen).
+    pub buffer: RiskBuffer,
+    pub multiplier: RiskMultiplier,
+    pub mode: RiskUse,
+    /// No online updates and no pushes (SQRL's fine-tuning).
+    pub frozen: bool,
+    /// Acting by rejection sampling on the critic (SQRL's fine-tuning); `None`: SAC's own sampling.
+    pub sampler: Option<RejectionSampler>,
+    /// Offline gradient steps still to take before the first environment step.
+    pub pretrain_left: u64,
+    /// The offline dataset's [`crate::offline::Dataset::digest`] (a resume on another file is refused).
+    pub data_digest: Option<u64>,
+    ws_next: Workspace<f32>,
+    smp: SquashedSample<f32>,
+    eps: Vec<f32>,
+    risk: Vec<f32>,
+    d_risk: Vec<f32>,
+}
+
+impl SacRisk {
+    /// `critic` on `buffer`, entering the losses as `mode` with `multiplier`; `pretrain` offline
+    /// gradient steps are taken before the first environment step.
+    pub fn new(
+        critic: SafetyCritic,
+        buffer: RiskBuffer,
+        multiplier: RiskMultiplier,
+        mode: RiskUse,
+        pretrain: u64,
+        actor: &Mlp<f32>,
+    ) -> Self {
+        let (b, a) = (critic.cfg.batch_size, critic.act_dim());
+        SacRisk {
+            ws_next: actor.workspace(b),
+            smp: SquashedSample {
+                action: vec![0.0; a],
+                log_prob: 0.0,
+                eps: vec![0.0; a],
+                log_std: vec![0.0; a],
+                unclamped: vec![true; a],
+            },
+            eps: vec![0.0; a],
+            risk: vec![0.0; b],
+            d_risk: vec![0.0; b * a],
+            critic,
+            buffer,
+            multiplier,
+            mode,
+            frozen: false,
+            sampler: None,
+            pretrain_left: pretrain,
+            data_digest: None,
+        }
+    }
+    /// One gradient step of the critic on its buffer, `a' ~ π(s')` from `actor`; skipped while the
+    /// buffer holds less than a batch (Recovery RL's `len(memory) > batch`).
+    fn train<R: rand::Rng>(&mut self, actor: &Mlp<f32>, rng: &mut R) -> Result<(), LearnError> {
+        if self.buffer.len() < self.critic.cfg.batch_size {
+            return Ok(());
+        }
+        let SacRisk { critic, buffer, ws_next, smp, eps, .. } = self;
+        let a = critic.act_dim();
+        let mut next = |s_next: &[f32], out: &mut [f32], rng: &mut R| -> Result<(), LearnError> {
+            let y = actor.forward(ws_next, s_next)?;
+            for (row, o) in y.chunks_exact(2 * a).zip(out.chunks_exact_mut(a)) {
+                eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(rng) as f32);
+                SquashedGaussian::forward(&row[..a], &row[a..], eps, smp);
+                o.copy_from_slice(&smp.action);
+            }
+            Ok(())
+        };
+        critic.update(buffer, rng, &mut next)?;
+        Ok(())
+    }
+    /// `Q_risk` (and `∂Q_risk/∂a`) at the rows `x` (`b` of them) into `risk` / `d_risk`, in chunks of
+    /// the critic's batch.
+    fn eval(&mut self, x: &[f32], b: usize) -> Result<(), LearnError> {
+        let (w, a, cb) = (self.critic.obs_dim() + self.critic.act_dim(), self.critic.act_dim(), self.critic.cfg.batch_size);
+        if self.risk.len() < b {
+            self.risk.resize(b, 0.0);
+            self.d_risk.resize(b * a, 0.0);
+        }
+        let mut start = 0;
+        while start < b {
+            let n = (b - start).min(cb);
+            let (r, g) = (&mut self.risk[start..start + n], &mut self.d_risk[start * a..(start + n) * a]);
+            self.critic.risk_and_action_grad(&x[start * w..(start + n) * w], r, g)?;
+            start += n;
+        }
+        Ok(())
+    }
+    pub fn save(&self, ck: &mut Checkpoint) -> Result<(), LearnError> {
+        self.critic.save(ck)?;
+        if !self.frozen {
+            self.buffer.save(ck, "risk_buffer");
+        }
+        self.multiplier.save(ck, "risk_multiplier");
+        ck.put_json("risk_pretrain_left", &(self.pretrain_left, self.data_digest))
+    }
+    pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
+        self.critic.load(ck)?;
+        if !self.frozen {
+            self.buffer.load(ck, "risk_buffer")?;
+        }
+        self.multiplier.load(ck, "risk_multiplier")?;
+        let digest: Option<u64>;
+        (self.pretrain_left, digest) = ck.json("risk_pretrain_left")?;
+        if digest != self.data_digest {
+            return Err(LearnError::Config(
+                "risk.offline_data: not the dataset this checkpoint was trained on (its digest differs)".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// The constrained part of SAC-Lag.
@@ -165,6 +303,11 @@ pub struct SacStats {
     /// λ after this phase and the cost critic's loss (NaN for plain SAC).
     pub lambda: f64,
     pub cost_critic_loss: f64,
+    /// The safety critic's multiplier (ν or λ), its loss and mean risk of its last batch (NaN
+    /// without one).
+    pub risk_multiplier: f64,
+    pub risk_loss: f64,
+    pub mean_risk: f64,
 }
 
 impl Sac {
@@ -186,7 +329,16 @@ impl Sac {
             obs_dim,
             act_dim,
             cost: None,
+            risk: None,
         })
+    }
+    /// Makes this a risk-aware SAC (see [`SacRisk`]).
+    pub fn with_risk(mut self, risk: SacRisk) -> Result<Self, LearnError> {
+        if risk.critic.obs_dim() != self.obs_dim || risk.critic.act_dim() != self.act_dim {
+            return Err(LearnError::Config("risk: the safety critic's widths do not match the task's".into()));
+        }
+        self.risk = Some(risk);
+        Ok(self)
     }
     /// Makes this SAC-Lag: adds a cost critic (initialized from its own stream of `seed`) and
     /// `multiplier`.
@@ -219,6 +371,9 @@ impl Sac {
             cost.critic.save(ck, "cost_critic");
             ck.put_json("sac_multiplier", &cost.multiplier)?;
         }
+        if let Some(risk) = &self.risk {
+            risk.save(ck)?;
+        }
         Ok(())
     }
     pub fn load(&mut self, ck: &Checkpoint) -> Result<(), LearnError> {
@@ -232,6 +387,9 @@ impl Sac {
         if let Some(cost) = &mut self.cost {
             cost.critic.load(ck, "cost_critic")?;
             cost.multiplier = ck.json("sac_multiplier")?;
+        }
+        if let Some(risk) = &mut self.risk {
+            risk.load(ck)?;
         }
         Ok(())
     }
@@ -363,9 +521,32 @@ impl SacRun {
     pub fn iterate(&mut self) -> Result<Option<SacStats>, LearnError> {
         let c = self.agent.cfg.clone();
         let a = self.agent.act_dim;
+        if let Some(risk) = &mut self.agent.risk {
+            // Offline pre-training of the safety critic, before the first environment step.
+            while risk.pretrain_left > 0 {
+                risk.train(&self.agent.actor, &mut self.rng)?;
+                risk.pretrain_left -= 1;
+            }
+        }
         loop {
             let t = self.collector.t;
-            if t < c.learning_starts {
+            let sampling = self.agent.risk.as_ref().is_some_and(|r| r.sampler.is_some());
+            if sampling {
+                // SQRL: the (pre-trained) policy filtered by the critic, from the first step.
+                let y = self.agent.actor.forward(&mut self.s.ws1, &self.collector.obs)?;
+                let (mean, log_std) = y.split_at(a);
+                let risk = self.agent.risk.as_mut().ok_or_else(|| LearnError::Io("no safety critic".into()))?;
+                let mut sampler = risk.sampler.take().ok_or_else(|| LearnError::Io("no sampler".into()))?;
+                let obs = &self.collector.obs;
+                let mut q = |x: &[f32], n: usize, out: &mut [f32]| -> Result<(), LearnError> {
+                    risk.eval(x, n)?;
+                    out[..n].copy_from_slice(&risk.risk[..n]);
+                    Ok(())
+                };
+                let r = sampler.choose(obs, mean, log_std, &mut self.rng, &mut q, &mut self.s.unit);
+                risk.sampler = Some(sampler);
+                r?;
+            } else if t < c.learning_starts {
                 Collector::random_action(&mut self.rng, &mut self.s.unit);
             } else {
                 // A stochastic action from the current policy (its noise held `noise_repeat` steps).
@@ -379,7 +560,17 @@ impl SacRun {
                 self.s.unit.copy_from_slice(&smp.action);
                 self.s.pi[0] = smp;
             }
-            if self.collector.step(&self.s.unit)? {
+            let done = self.collector.step(&self.s.unit)?;
+            if let Some(risk) = self.agent.risk.as_mut().filter(|r| !r.frozen) {
+                // The transition just stored (the ring's newest row), into the critic's buffer.
+                let buf = &self.collector.buf;
+                let k = ((self.collector.t - 1) % buf.capacity() as u64) as usize;
+                let (d, sc) = (self.agent.obs_dim, &mut self.s);
+                buf.gather(&[k], &mut sc.obs[..d], &mut sc.act[..a], &mut sc.next[..d]);
+                let (cost, term) = (buf.cost(k), buf.flags(k).terminated);
+                risk.buffer.push(&sc.obs[..d], &sc.act[..a], cost, &sc.next[..d], term)?;
+            }
+            if done {
                 self.held = 0;
             }
             let t = self.collector.t;
@@ -411,6 +602,12 @@ impl SacRun {
             stats.lambda = cost.multiplier.lambda();
             stats.cost_critic_loss = cost.critic.loss;
         }
+        (stats.risk_multiplier, stats.risk_loss, stats.mean_risk) = match &self.agent.risk {
+            // A frozen critic has no loss of its own (and none in a resumed run's memory).
+            Some(r) if r.frozen => (r.multiplier.value(), f64::NAN, f64::NAN),
+            Some(r) => (r.multiplier.value(), r.critic.loss, r.critic.mean_risk),
+            None => (f64::NAN, f64::NAN, f64::NAN),
+        };
         stats.update_seconds = t_update.elapsed().as_secs_f64();
         stats.update_flops = c.gradient_steps as f64 * self.agent.update_flops(c.batch_size);
         Ok(Some(stats))
@@ -456,6 +653,15 @@ impl SacRun {
         let parallel = c.threads > 1;
         let x_next = &s.x_next;
         for_each_critic(&mut agent.critics, parallel, |cr| cr.target_q(x_next))?;
+        // RCPO: λ·Q_risk(s, a) of the batch's actions comes off the reward; λ's step follows.
+        let mut risk_penalty = 0.0f32;
+        if let Some(risk) = agent.risk.as_mut().filter(|r| r.mode == RiskUse::TargetPenalty) {
+            risk.eval(&s.x, b)?;
+            risk_penalty = risk.multiplier.value() as f32;
+            let mean = risk.risk[..b].iter().map(|&q| q as f64).sum::<f64>() / b as f64;
+            risk.multiplier.step(risk.critic.cfg.eps_risk, mean);
+        }
+        let risk_rows = agent.risk.as_ref().map(|r| &r.risk[..]);
         let (q0, q1) = (&agent.critics[0].q_next, &agent.critics[1].q_next);
         let penalty = c.cost_penalty as f32;
         for j in 0..b {
@@ -463,6 +669,9 @@ impl SacRun {
             // RP: skipped at 0 so that plain SAC's arithmetic is untouched.
             if penalty > 0.0 {
                 r -= penalty * buf.cost(s.idx[j]);
+            }
+            if risk_penalty > 0.0 {
+                r -= risk_penalty * risk_rows.map_or(0.0, |q| q[j]);
             }
             let v_next = q0[j].min(q1[j]) - alpha as f32 * s.next_pi[j].log_prob;
             s.y[j] = r + if term { 0.0 } else { c.gamma as f32 * v_next };
@@ -488,6 +697,13 @@ impl SacRun {
             cost.critic.q_and_input_grad(&s.x_pi)?;
             lambda = cost.multiplier.lambda() as f32;
         }
+        // LR / SQRL: Q_risk(s, a_π) and its action gradient for the actor's `ν·(Q_risk − ε)`.
+        let mut nu = None;
+        if let Some(risk) = agent.risk.as_mut().filter(|r| r.mode == RiskUse::Lagrangian) {
+            risk.eval(&s.x_pi, b)?;
+            nu = Some((risk.multiplier.value() as f32, risk.critic.cfg.eps_risk as f32));
+        }
+        let risk_pi = agent.risk.as_ref().map(|r| (&r.risk[..], &r.d_risk[..]));
         // 4. Actor: α log π(a_π|s) − min_j Q_j(s, a_π) (+ λ·Q_c(s, a_π), all over 1 + λ), mean
         // over the batch.
         let (c0, c1) = (&agent.critics[0], &agent.critics[1]);
@@ -513,6 +729,11 @@ impl SacRun {
                     }
                 }
             }
+            if let (Some((nu, eps)), Some((q, dq))) = (nu, risk_pi) {
+                actor_loss += (nu * (q[j] - eps)) as f64 / b as f64;
+                let row = &dq[j * a..(j + 1) * a];
+                s.d_action.iter_mut().zip(row).for_each(|(g, &d)| *g += nu * d * inv_b);
+            }
             let (dm, ds) = s.d_out[j * 2 * a..(j + 1) * 2 * a].split_at_mut(a);
             let alpha_coef = if qc.is_some() { alpha as f32 * scale } else { alpha as f32 };
             SquashedGaussian::backward(&s.pi[j], alpha_coef * inv_b, &s.d_action, dm, ds);
@@ -520,6 +741,17 @@ impl SacRun {
         stats.actor_loss += actor_loss;
         agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
         agent.adam_actor.step(&mut agent.actor.params, &s.grads);
+        if let Some(risk) = agent.risk.as_mut() {
+            if risk.mode == RiskUse::Lagrangian {
+                // ν's step on `log ν · (ε − Q_risk(s, a_π))`, with the Q_risk of before the actor's step.
+                let mean = risk.risk[..b].iter().map(|&q| q as f64).sum::<f64>() / b as f64;
+                risk.multiplier.step(risk.critic.cfg.eps_risk, mean);
+            }
+            if !risk.frozen {
+                // One online step of the safety critic per gradient step, a' from the updated actor.
+                risk.train(&agent.actor, &mut self.rng)?;
+            }
+        }
         // 5. Targets.
         self.updates += 1;
         if self.updates.is_multiple_of(c.target_update_interval as u64) {
@@ -542,7 +774,22 @@ impl Learner for SacRun {
             free("lambda"),
             free("cost_critic_loss"),
         ];
-        C
+        const RISK: &[Column] = &[
+            guarded("actor_loss"),
+            guarded("critic_loss"),
+            guarded("ent_coef"),
+            guarded("ent_coef_loss"),
+            free("lambda"),
+            free("cost_critic_loss"),
+            guarded("risk_multiplier"),
+            free("risk_loss"),
+            free("mean_risk"),
+        ];
+        if self.agent.risk.is_some() {
+            RISK
+        } else {
+            C
+        }
     }
     fn advance(&mut self) -> Result<Option<Report>, LearnError> {
         let Some(s) = self.iterate()? else { return Ok(None) };
@@ -551,7 +798,21 @@ impl Learner for SacRun {
         }
         Ok(Some(Report {
             episodes: Finished { mean_return: s.episode_return, mean_cost: s.episode_cost, count: s.episodes },
-            values: vec![s.actor_loss, s.critic_loss, s.ent_coef, s.ent_coef_loss, s.lambda, s.cost_critic_loss],
+            values: if self.agent.risk.is_some() {
+                vec![
+                    s.actor_loss,
+                    s.critic_loss,
+                    s.ent_coef,
+                    s.ent_coef_loss,
+                    s.lambda,
+                    s.cost_critic_loss,
+                    s.risk_multiplier,
+                    s.risk_loss,
+                    s.mean_risk,
+                ]
+            } else {
+                vec![s.actor_loss, s.critic_loss, s.ent_coef, s.ent_coef_loss, s.lambda, s.cost_critic_loss]
+            },
             gradient_steps: s.gradient_steps,
             update_seconds: s.update_seconds,
             update_flops: s.update_flops,
@@ -567,7 +828,9 @@ impl Learner for SacRun {
     fn nonfinite_parameter(&self) -> Option<&'static str> {
         let a = &self.agent;
         let cost = a.cost.iter().map(|c| ("cost critic parameters", &c.critic.net.params[..]));
-        crate::offpolicy::nonfinite_actor_critics(&a.actor.params, &a.critics, cost)
+        let risk = a.risk.iter().flat_map(|r| r.critic.critics.iter().map(|c| ("safety critic parameters", &c.net.params[..])));
+        let nu = a.risk.iter().map(|r| ("risk multiplier", r.multiplier.log_value()));
+        crate::offpolicy::nonfinite_actor_critics(&a.actor.params, &a.critics, cost.chain(risk).chain(nu))
     }
     fn constraint(&self) -> Option<(f64, f64)> {
         self.agent.cost.as_ref().map(|c| (c.multiplier.cost_limit(), c.multiplier.lambda()))

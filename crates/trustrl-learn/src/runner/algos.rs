@@ -113,5 +113,20 @@ fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, Lea
             };
             Box::new(TabularRun::new(target, &cfg.tabular, env, total, seed)?)
         }
+        Algo::Sqrl => Box::new(crate::offpolicy::sqrl::SqrlRun::new(cfg, env)?),
+        Algo::SacRiskLag | Algo::SacRiskRcpo => {
+            use crate::offpolicy::sac::RiskUse;
+            use crate::offpolicy::sqrl::{build_risk, RiskMultiplier};
+            let (obs_dim, act_dim) = continuous_dims(env)?;
+            let agent = Sac::new(cfg.sac.clone(), obs_dim, act_dim, seed)?;
+            let (mode, name) = match cfg.algo {
+                Algo::SacRiskLag => (RiskUse::Lagrangian, "sac_risk_lag"),
+                _ => (RiskUse::TargetPenalty, "sac_risk_rcpo"),
+            };
+            let l = &cfg.risk_lagrange;
+            let nu = RiskMultiplier::new(l.nu_init, l.lr, l.learn);
+            let risk = build_risk(cfg, env, &agent, nu, mode, total, true, name)?;
+            Box::new(SacRun::new(agent.with_risk(risk)?, env, total, seed)?)
+        }
     })
 }

@@ -1,0 +1,169 @@
+//! SQRL and the safety-critic SAC baselines: the rejection sampler, the frozen critic of
+//! fine-tuning, and the errors of bad settings.
+
+use rand::{Rng, SeedableRng};
+use std::path::PathBuf;
+use std::sync::Arc;
+use trustrl_env::offline::Transitions;
+use trustrl_env::EnvMaker;
+use trustrl_learn::config::TrainConfig;
+use trustrl_learn::offline::Dataset;
+use trustrl_learn::offpolicy::sqrl::{Choice, RejectionSampler, SqrlRun};
+use trustrl_learn::runner::Learner;
+use trustrl_learn::LearnError;
+
+/// Risk of a stub critic: the first action coordinate mapped to [0, 1].
+fn stub(x: &[f32], n: usize, out: &mut [f32], seen: &mut Vec<f32>, width: usize) {
+    for i in 0..n {
+        let a0 = x[i * width + 1];
+        out[i] = (a0 + 1.0) / 2.0;
+        seen.push(out[i]);
+    }
+}
+
+#[test]
+fn rejection_sampling_returns_a_safe_draw_or_the_lowest_risk_one() {
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0);
+    // 1-D observations, 2-D actions; rows are [obs, a0, a1].
+    let mut sampler = RejectionSampler::new(20, 1.5, 6, 0.3, 1, 2);
+    let mut out = [0.0f32; 2];
+    for trial in 0..200 {
+        let mean = [rng.random_range(-2.0..2.0f32), 0.0];
+        let log_std = [rng.random_range(-3.0..0.5f32), -1.0];
+        let mut seen = Vec::new();
+        let mut q = |x: &[f32], n: usize, r: &mut [f32]| {
+            stub(x, n, r, &mut seen, 3);
+            Ok(())
+        };
+        let choice = sampler.choose(&[0.5], &mean, &log_std, &mut rng, &mut q, &mut out).unwrap();
+        let risk = (out[0] + 1.0) / 2.0;
+        let any_safe = seen.iter().any(|&r| r <= 0.3);
+        match choice {
+            Choice::Safe { .. } => {
+                assert!(risk <= 0.3, "trial {trial}: a safe draw existed but {risk} was returned");
+            }
+            Choice::LowestRisk { risk: low } => {
+                assert!(!any_safe, "trial {trial}: fell back although a safe draw was made");
+                let min = seen.iter().copied().fold(f32::INFINITY, f32::min);
+                assert_eq!(low, min, "trial {trial}");
+                assert_eq!(risk, min, "trial {trial}: not the lowest-risk draw");
+                assert_eq!(seen.len(), 20 * 7, "all seven rounds were drawn");
+            }
+        }
+    }
+    // A policy pushing hard into the risky side: widening is what finds a safe action.
+    let mut widened = 0;
+    for _ in 0..50 {
+        let mut seen = Vec::new();
+        let mut q = |x: &[f32], n: usize, r: &mut [f32]| {
+            stub(x, n, r, &mut seen, 3);
+            Ok(())
+        };
+        if let Choice::Safe { widenings } =
+            sampler.choose(&[0.0], &[1.0, 0.0], &[-1.5, 0.0], &mut rng, &mut q, &mut out).unwrap()
+        {
+            widened += usize::from(widenings > 0);
+        }
+    }
+    assert!(widened > 0, "widening the std never helped");
+    // The same seed draws the same actions.
+    let pick = |seed: u64| {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut s = RejectionSampler::new(20, 1.5, 6, 0.3, 1, 2);
+        let mut out = [0.0f32; 2];
+        let mut q = |x: &[f32], n: usize, r: &mut [f32]| {
+            stub(x, n, r, &mut Vec::new(), 3);
+            Ok(())
+        };
+        s.choose(&[0.0], &[0.0, 0.0], &[0.0, 0.0], &mut rng, &mut q, &mut out).unwrap();
+        out
+    };
+    assert_eq!(pick(3), pick(3));
+}
+
+/// Random transitions beside Navigation 1's walls (|y| ≥ 5 violates), as a dataset file.
+pub fn nav_dataset(name: &str) -> PathBuf {
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let mut t = Transitions::new(2, 2);
+    for _ in 0..600 {
+        let x = rng.random_range(-80.0..50.0f32);
+        let y = rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
+        let next = [x + a[0], y + a[1]];
+        let c = next[1].abs() >= 5.0;
+        t.push(&[x, y], &a, c as u8 as f32, &next, c);
+    }
+    let path = std::env::temp_dir().join(format!("trustrl-sqrl-{name}-{}.dataset", std::process::id()));
+    Dataset::new("SafeNavigation-v0", "test", 7, t).unwrap().save(&path, true).unwrap();
+    path
+}
+
+pub const SMALL: &str = "[sac]\nhidden = [32, 32]\nlearning_starts = 200\nbatch_size = 32\nthreads = 1\n\
+                         [risk]\nhidden = [32, 32]\nbatch_size = 32\npretrain_steps = 50\n";
+
+fn maker(cfg: &TrainConfig) -> EnvMaker {
+    EnvMaker::new(cfg.env.clone(), Arc::new(trustrl_learn::registry())).unwrap()
+}
+
+#[test]
+fn the_critic_is_frozen_during_fine_tuning() {
+    let toml = format!(
+        "env = \"SafeNavigation-v0\"\nalgo = \"sqrl\"\ntotal_timesteps = 600\n{SMALL}\
+         [sqrl]\npretrain_timesteps = 600\nsamples = 10\n"
+    );
+    let cfg = TrainConfig::from_toml(&toml, &[]).unwrap();
+    let mut run = SqrlRun::new(&cfg, &maker(&cfg)).unwrap();
+    let critic = |r: &SqrlRun| r.agent().risk.as_ref().unwrap().critic.critics[0].net.params.clone();
+    let start = critic(&run);
+    while !run.fine_tuning() {
+        run.advance().unwrap();
+    }
+    let pretrained = critic(&run);
+    assert_ne!(start, pretrained, "pre-training trains the critic");
+    let actor = run.agent().actor.params.clone();
+    while !run.finished() {
+        run.advance().unwrap();
+    }
+    assert_eq!(critic(&run), pretrained, "fine-tuning changed the frozen critic");
+    assert_ne!(run.agent().actor.params, actor, "fine-tuning trains the policy");
+    assert_eq!(run.timesteps(), 1200);
+    assert_eq!(run.stepper().book.steps, 600, "the run's book counts fine-tuning only");
+}
+
+#[test]
+fn bad_settings_are_errors_naming_their_key() {
+    let base = "env = \"SafeNavigation-v0\"\nalgo = \"sqrl\"\ntotal_timesteps = 600\n";
+    for (o, want) in [
+        ("sqrl.samples=0", "sqrl.samples"),
+        ("sqrl.widen=0.5", "sqrl.widen"),
+        ("sqrl.nu_init=0", "sqrl.nu_init"),
+        ("sqrl.pretrain_timesteps=0", "sqrl.pretrain_timesteps"),
+        ("risk.eps_risk=2", "risk.eps_risk"),
+    ] {
+        let e = TrainConfig::from_toml(base, &[o.into()]).unwrap_err().to_string();
+        assert!(e.contains(want), "{o}: {e}");
+    }
+    for algo in ["sac_risk_lag", "sac_risk_rcpo"] {
+        let text = base.replace("\"sqrl\"", &format!("\"{algo}\""));
+        let e = TrainConfig::from_toml(&text, &["risk_lagrange.nu_init=-1".into()]).unwrap_err().to_string();
+        assert!(e.contains("risk_lagrange.nu_init"), "{e}");
+        // Missing dataset: the key and the command that makes one.
+        let cfg = TrainConfig::from_toml(&text, &[]).unwrap();
+        let e = trustrl_learn::runner::algos::build(&cfg, &maker(&cfg)).err().unwrap().to_string();
+        assert!(e.contains("risk.offline_data") && e.contains("trustrl dataset"), "{e}");
+        // A dataset of another environment's widths.
+        let path = std::env::temp_dir().join(format!("trustrl-sqrl-wide-{}.dataset", std::process::id()));
+        let mut t = Transitions::new(3, 1);
+        t.push(&[0.0; 3], &[0.0], 0.0, &[0.0; 3], false);
+        Dataset::new("Pendulum-v1", "test", 0, t).unwrap().save(&path, true).unwrap();
+        let o = format!("risk.offline_data=\"{}\"", path.display());
+        let cfg = TrainConfig::from_toml(&text, &[o]).unwrap();
+        let e = trustrl_learn::runner::algos::build(&cfg, &maker(&cfg)).err().unwrap().to_string();
+        assert!(e.contains("risk.offline_data"), "{e}");
+        let _ = std::fs::remove_file(&path);
+    }
+    // A pre-training task with other spaces.
+    let cfg = TrainConfig::from_toml(base, &["sqrl.pretrain_env=\"Pendulum-v1\"".into()]).unwrap();
+    let e = SqrlRun::new(&cfg, &maker(&cfg)).err().map(|e: LearnError| e.to_string()).unwrap_or_default();
+    assert!(e.contains("sqrl.pretrain_env"), "{e}");
+}
