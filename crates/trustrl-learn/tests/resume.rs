@@ -189,7 +189,10 @@ fn nav_dataset(name: &str) -> PathBuf {
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let mut t = trustrl_env::offline::Transitions::new(2, 2);
     for _ in 0..600 {
-        let (x, y) = (rng.random_range(-80.0..50.0f32), rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 });
+        let (x, y) = (
+            rng.random_range(-80.0..50.0f32),
+            rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 },
+        );
         let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
         let next = [x + a[0], y + a[1]];
         let c = next[1].abs() >= 5.0;

@@ -238,7 +238,8 @@ impl SacRisk {
     /// `Q_risk` (and `∂Q_risk/∂a`) at the rows `x` (`b` of them) into `risk` / `d_risk`, in chunks of
     /// the critic's batch.
     fn eval(&mut self, x: &[f32], b: usize) -> Result<(), LearnError> {
-        let (w, a, cb) = (self.critic.obs_dim() + self.critic.act_dim(), self.critic.act_dim(), self.critic.cfg.batch_size);
+        let (w, a, cb) =
+            (self.critic.obs_dim() + self.critic.act_dim(), self.critic.act_dim(), self.critic.cfg.batch_size);
         if self.risk.len() < b {
             self.risk.resize(b, 0.0);
             self.d_risk.resize(b * a, 0.0);
@@ -828,7 +829,10 @@ impl Learner for SacRun {
     fn nonfinite_parameter(&self) -> Option<&'static str> {
         let a = &self.agent;
         let cost = a.cost.iter().map(|c| ("cost critic parameters", &c.critic.net.params[..]));
-        let risk = a.risk.iter().flat_map(|r| r.critic.critics.iter().map(|c| ("safety critic parameters", &c.net.params[..])));
+        let risk = a
+            .risk
+            .iter()
+            .flat_map(|r| r.critic.critics.iter().map(|c| ("safety critic parameters", &c.net.params[..])));
         let nu = a.risk.iter().map(|r| ("risk multiplier", r.multiplier.log_value()));
         crate::offpolicy::nonfinite_actor_critics(&a.actor.params, &a.critics, cost.chain(risk).chain(nu))
     }

@@ -52,8 +52,8 @@
 use crate::collect::Finished;
 use crate::config::{Keys, MAX_PER_UNIT, POSITIVE};
 use crate::distributions::{SquashedGaussian, SquashedSample};
-use crate::offpolicy::safety_critic::{RiskBuffer, SafetyCritic};
 use crate::offpolicy::sac::{RiskUse, Sac, SacRisk, SacRun};
+use crate::offpolicy::safety_critic::{RiskBuffer, SafetyCritic};
 use crate::runner::checkpoint::{load_adam, put_adam, Checkpoint};
 use crate::runner::{free, guarded, tanh_policy, Column, Greedy, Learner, Report};
 use crate::LearnError;
@@ -371,7 +371,13 @@ impl SqrlRun {
         let pre = SacRun::new(agent, &pre_env, sq.pretrain_timesteps, seed ^ 0x5051_0001)?;
         let fine = SacRun::new(Sac::new(cfg.sac.clone(), d, a, seed)?, env, cfg.total_timesteps, seed)?;
         let sampler = RejectionSampler::new(sq.samples, sq.widen, sq.widen_tries, cfg.risk.eps_risk, d, a);
-        Ok(SqrlRun { pre: Some(pre), fine, pretrain_timesteps: sq.pretrain_timesteps, totals: Default::default(), sampler })
+        Ok(SqrlRun {
+            pre: Some(pre),
+            fine,
+            pretrain_timesteps: sq.pretrain_timesteps,
+            totals: Default::default(),
+            sampler,
+        })
     }
     /// Whether fine-tuning has begun.
     pub fn fine_tuning(&self) -> bool {
@@ -385,8 +391,11 @@ impl SqrlRun {
     fn begin_fine_tuning(&mut self) {
         let Some(mut pre) = self.pre.take() else { return };
         let book = &pre.collector.stepper.book;
-        self.totals =
-            PretrainTotals { episodes: book.episodes.len() as u64, catastrophes: book.catastrophes, successes: book.successes };
+        self.totals = PretrainTotals {
+            episodes: book.episodes.len() as u64,
+            catastrophes: book.catastrophes,
+            successes: book.successes,
+        };
         std::mem::swap(&mut pre.agent, &mut self.fine.agent);
         if let Some(risk) = &mut self.fine.agent.risk {
             risk.frozen = true;
