@@ -178,6 +178,9 @@ impl SqrlConfig {
     }
 }
 
+/// `risk(x, n, r)`: `Q_risk` of the `n` rows `x = [obs, a]` into `r`.
+pub type RiskRows<'a> = dyn FnMut(&[f32], usize, &mut [f32]) -> Result<(), LearnError> + 'a;
+
 /// What [`RejectionSampler::choose`] returned.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Choice {
@@ -241,7 +244,7 @@ impl RejectionSampler {
         mean: &[f32],
         raw_log_std: &[f32],
         rng: &mut R,
-        risk: &mut dyn FnMut(&[f32], usize, &mut [f32]) -> Result<(), LearnError>,
+        risk: &mut RiskRows<'_>,
         out: &mut [f32],
     ) -> Result<Choice, LearnError> {
         let (d, a, n) = (obs.len(), mean.len(), self.samples);
@@ -299,6 +302,7 @@ impl RejectionSampler {
 
 /// Builds the safety-critic hooks for SAC: the critic, its buffer (offline data if given, plus
 /// room for `online` steps) and `multiplier`.
+#[allow(clippy::too_many_arguments)] // one call per algorithm, each setting named
 pub(crate) fn build_risk(
     cfg: &crate::config::TrainConfig,
     env: &EnvMaker,
