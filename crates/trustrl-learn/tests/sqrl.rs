@@ -2,7 +2,6 @@
 //! fine-tuning, and the errors of bad settings.
 
 use rand::{Rng, SeedableRng};
-use std::path::PathBuf;
 use std::sync::Arc;
 use trustrl_env::offline::Transitions;
 use trustrl_env::EnvMaker;
@@ -81,24 +80,7 @@ fn rejection_sampling_returns_a_safe_draw_or_the_lowest_risk_one() {
     assert_eq!(pick(3), pick(3));
 }
 
-/// Random transitions beside Navigation 1's walls (|y| ≥ 5 violates), as a dataset file.
-pub fn nav_dataset(name: &str) -> PathBuf {
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
-    let mut t = Transitions::new(2, 2);
-    for _ in 0..600 {
-        let x = rng.random_range(-80.0..50.0f32);
-        let y = rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 };
-        let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
-        let next = [x + a[0], y + a[1]];
-        let c = next[1].abs() >= 5.0;
-        t.push(&[x, y], &a, c as u8 as f32, &next, c);
-    }
-    let path = std::env::temp_dir().join(format!("trustrl-sqrl-{name}-{}.dataset", std::process::id()));
-    Dataset::new("SafeNavigation-v0", "test", 7, t).unwrap().save(&path, true).unwrap();
-    path
-}
-
-pub const SMALL: &str = "[sac]\nhidden = [32, 32]\nlearning_starts = 200\nbatch_size = 32\nthreads = 1\n\
+const SMALL: &str = "[sac]\nhidden = [32, 32]\nlearning_starts = 200\nbatch_size = 32\nthreads = 1\n\
                          [risk]\nhidden = [32, 32]\nbatch_size = 32\npretrain_steps = 50\n";
 
 fn maker(cfg: &TrainConfig) -> EnvMaker {
@@ -166,4 +148,38 @@ fn bad_settings_are_errors_naming_their_key() {
     let cfg = TrainConfig::from_toml(base, &["sqrl.pretrain_env=\"Pendulum-v1\"".into()]).unwrap();
     let e = SqrlRun::new(&cfg, &maker(&cfg)).err().map(|e: LearnError| e.to_string()).unwrap_or_default();
     assert!(e.contains("sqrl.pretrain_env"), "{e}");
+}
+
+#[test]
+fn the_reward_penalty_changes_what_sac_learns_but_not_the_logged_returns() {
+    use trustrl_learn::runner::{run, RunOptions};
+    let episodes = |penalty: f64| {
+        let toml = format!(
+            "env = \"SafeNavigation-v0\"\nalgo = \"sac\"\ntotal_timesteps = 1200\neval_freq = 0\neval_episodes = 1\n\
+             [sac]\nhidden = [32, 32]\nlearning_starts = 600\nbatch_size = 32\nthreads = 1\ncost_penalty = {penalty}\n"
+        );
+        let cfg = TrainConfig::from_toml(&toml, &[]).unwrap();
+        let d = std::env::temp_dir().join(format!("trustrl-rp-{penalty}-{}", std::process::id()));
+        run(&cfg, &d, &RunOptions { force: true, ..Default::default() }, |_| {}).unwrap();
+        let rows: Vec<(u64, String)> = std::fs::read_to_string(d.join("episodes.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[1].parse().unwrap(), l.to_string())
+            })
+            .collect();
+        let policy = std::fs::read(d.join("policy.safetensors")).unwrap();
+        let _ = std::fs::remove_dir_all(&d);
+        (rows, policy)
+    };
+    let (plain, p0) = episodes(0.0);
+    let (penalized, p1) = episodes(1000.0);
+    // The random warm-up is the same in both: its episodes, violations included, log the same returns.
+    let warm = |rows: &[(u64, String)]| rows.iter().filter(|(t, _)| *t <= 600).cloned().collect::<Vec<_>>();
+    assert!(!warm(&plain).is_empty());
+    assert_eq!(warm(&plain), warm(&penalized), "the penalty leaked into the logged returns");
+    assert!(plain.iter().any(|(_, l)| l.ends_with(",1")), "a warm-up episode hit a wall");
+    assert!(p0 != p1, "the penalty did not change what SAC learned");
 }
