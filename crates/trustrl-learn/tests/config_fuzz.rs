@@ -36,6 +36,8 @@ fn sections(algo: &str) -> &'static [&'static str] {
         "ppo_lag" | "rcpo" => &["ppo", "lagrange"],
         "ppo_pid_lag" => &["ppo", "pid"],
         "sac_lag" => &["sac", "lagrange"],
+        "sqrl" => &["sac", "risk", "sqrl"],
+        "sac_risk_lag" | "sac_risk_rcpo" => &["sac", "risk", "risk_lagrange"],
         "a2c" => &["a2c"],
         "reinforce" => &["reinforce"],
         "dqn" => &["dqn"],
