@@ -207,6 +207,17 @@ pub enum Algo {
     /// `[recovery]`; [`crate::offpolicy::recovery`]).
     #[serde(rename = "recovery_rl")]
     RecoveryRl,
+    /// SQRL: SAC and a safety critic pre-trained with a Lagrangian, then fine-tuned with the critic
+    /// frozen, acting by rejection sampling (`[sac]`, `[risk]`, `[sqrl]`).
+    Sqrl,
+    /// Recovery RL's LR baseline: SAC with a Lagrangian on the safety critic
+    /// (`[sac]`, `[risk]`, `[risk_lagrange]`).
+    #[serde(rename = "sac_risk_lag")]
+    SacRiskLag,
+    /// Recovery RL's RCPO baseline: SAC whose critics learn `r − λ·Q_risk(s, a)`
+    /// (`[sac]`, `[risk]`, `[risk_lagrange]`).
+    #[serde(rename = "sac_risk_rcpo")]
+    SacRiskRcpo,
 }
 
 impl Algo {
@@ -310,6 +321,12 @@ pub struct TrainConfig {
     /// ([`crate::offpolicy::recovery::RecoveryConfig`]).
     #[serde(default)]
     pub recovery: crate::offpolicy::recovery::RecoveryConfig,
+    /// SQRL's own settings (when `algo = "sqrl"`).
+    #[serde(default)]
+    pub sqrl: crate::offpolicy::sqrl::SqrlConfig,
+    /// The multiplier on the safety critic (when `algo` is `sac_risk_lag` (ν) or `sac_risk_rcpo` (λ)).
+    #[serde(default)]
+    pub risk_lagrange: crate::offpolicy::sqrl::RiskLagrangeConfig,
 }
 
 impl TrainConfig {
@@ -368,6 +385,10 @@ impl TrainConfig {
                     return Err(LearnError::Config("keep_best is not supported by recovery_rl".into()));
                 }
                 self.sac.validate().and(self.risk.validate()).and(self.recovery.validate(self.risk.batch_size))
+            }
+            Algo::Sqrl => self.sac.validate().and(self.risk.validate()).and(self.sqrl.validate()),
+            Algo::SacRiskLag | Algo::SacRiskRcpo => {
+                self.sac.validate().and(self.risk.validate()).and(self.risk_lagrange.validate())
             }
         }
     }

@@ -10,6 +10,7 @@ pub mod dqn;
 pub mod recovery;
 pub mod sac;
 pub mod safety_critic;
+pub mod sqrl;
 pub mod td3;
 
 use crate::collect::replay::ReplayBuffer;
