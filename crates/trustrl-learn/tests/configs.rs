@@ -1,20 +1,34 @@
 //! Every config in the zoo (`configs/`) parses and validates.
 
+use std::path::PathBuf;
 use trustrl_learn::config::TrainConfig;
+
+/// The folders that hold training configs (`configs/shields` and `configs/tables` hold the files
+/// those configs name, not configs).
+const CONFIG_DIRS: &[&str] = &["configs", "configs/recovery"];
+
+/// Every training config of the zoo.
+fn zoo() -> Vec<PathBuf> {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+    let mut paths: Vec<PathBuf> = CONFIG_DIRS
+        .iter()
+        .flat_map(|d| std::fs::read_dir(format!("{root}/{d}")).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    paths
+}
 
 #[test]
 fn every_zoo_config_parses() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
     let mut n = 0;
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            let text = std::fs::read_to_string(&path).unwrap();
-            TrainConfig::from_toml(&text, &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            n += 1;
-        }
+    for path in zoo() {
+        let text = std::fs::read_to_string(&path).unwrap();
+        TrainConfig::from_toml(&text, &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        n += 1;
     }
-    assert!(n >= 3, "found {n} configs");
+    assert!(n >= 50, "found {n} configs");
 }
 
 /// Every environment a zoo config declares, safety layers included, answers a bad action (out of
@@ -23,16 +37,11 @@ fn every_zoo_config_parses() {
 #[test]
 fn bad_actions_through_every_zoo_spec_are_errors_not_panics() {
     use trustrl_env::{ActionRef, EnvMaker, Space};
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
     // Specs name files relative to the repository root (the configs' own convention).
     std::env::set_current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).unwrap();
     let registry = std::sync::Arc::new(trustrl_learn::registry());
     let mut checked = 0;
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_none_or(|e| e != "toml") {
-            continue;
-        }
+    for path in zoo() {
         let cfg = TrainConfig::from_toml(&std::fs::read_to_string(&path).unwrap(), &[]).unwrap();
         if cfg.env.wrappers.is_empty() {
             continue;

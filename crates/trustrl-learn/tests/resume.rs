@@ -201,23 +201,14 @@ fn a_run_ended_by_total_episodes_resumes_bitwise() {
     let last: u64 = rows[60].split(',').nth(1).unwrap().parse().unwrap();
     assert_eq!(s.env_steps, last, "no step after the last episode");
     let _ = std::fs::remove_dir_all(&d);
+}
+
 /// A tiny Navigation 1 dataset in a file of its own (`seed` varies its transitions).
 fn tiny_nav_dataset(name: &str, seed: u32) -> PathBuf {
     let mut t = trustrl_env::offline::Transitions::new(2, 2);
     for i in 0..200u32 {
         let (x, y) = (-50.0 + (i * 7 % 100) as f32, -4.5 + (i * 13 + seed) as f32 % 9.0);
         let a = [((i % 5) as f32 - 2.0) / 2.0, ((i % 3) as f32 - 1.0)];
-/// Random transitions beside Navigation 1's walls (|y| ≥ 5 violates), as a dataset file.
-fn nav_dataset(name: &str) -> PathBuf {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
-    let mut t = trustrl_env::offline::Transitions::new(2, 2);
-    for _ in 0..600 {
-        let (x, y) = (
-            rng.random_range(-80.0..50.0f32),
-            rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 },
-        );
-        let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
         let next = [x + a[0], y + a[1]];
         let c = next[1].abs() >= 5.0;
         t.push(&[x, y], &a, c as u8 as f32, &next, c);
@@ -259,6 +250,23 @@ fn recovery_rl_refuses_to_resume_on_another_dataset() {
     assert!(e.contains("risk.offline_data") && e.contains("digest"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_file(&data);
+}
+
+/// Random transitions beside Navigation 1's walls (|y| ≥ 5 violates), as a dataset file.
+fn nav_dataset(name: &str) -> PathBuf {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let mut t = trustrl_env::offline::Transitions::new(2, 2);
+    for _ in 0..600 {
+        let (x, y) = (
+            rng.random_range(-80.0..50.0f32),
+            rng.random_range(2.0..5.0f32) * if rng.random::<bool>() { 1.0 } else { -1.0 },
+        );
+        let a = [rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)];
+        let next = [x + a[0], y + a[1]];
+        let c = next[1].abs() >= 5.0;
+        t.push(&[x, y], &a, c as u8 as f32, &next, c);
+    }
     let path = dir(&format!("{name}-data"));
     let data = trustrl_learn::offline::Dataset::new("SafeNavigation-v0", "test", 7, t).unwrap();
     data.save(&path, true).unwrap();

@@ -33,7 +33,7 @@
 //!    none: the lowest-risk draw; among the safe draws one is chosen with probability ∝ π(a)
 //!    (`agents.py:566-686`). The Lagrangian term stays in the actor's loss (ν still learned).
 //!
-//! The zoo's pre-training tasks (`configs/recovery-rl/sqrl-*.toml`) are the task itself with a wider start
+//! The zoo's pre-training tasks (`configs/recovery/sqrl-*.toml`) are the task itself with a wider start
 //! distribution (SQRL pre-trains on randomized goals and domains): Navigation 1 with
 //! `start_std = 3` (about one start in ten lies in a wall), Navigation 2 with `start_std = 5`, the
 //! maze with `start = "any"` (x anywhere in the arena, the code's difficulty `None`).
