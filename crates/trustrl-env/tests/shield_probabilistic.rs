@@ -209,6 +209,13 @@ fn rule_shields_from_configs() {
             .unwrap()
             .to_string();
     assert!(e.contains("is for SlipperyLava-v0"), "{e}");
+    // Navigation 2 shares Navigation 1's spaces and parameters, not its walls: refused too.
+    let walls = rule("safe_navigation_walls");
+    let e = EnvMaker::builtin(spec("SafeNavigation2-v0", Kwargs::new(), Some(("rule_shield", &walls))))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("is for SafeNavigation-v0"), "{e}");
 
     // Random actions on SafeNavigation from a start near the upper wall: the rule stops every hit.
     let hits = |wrapper| {

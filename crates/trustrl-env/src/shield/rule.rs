@@ -218,7 +218,8 @@ fn cartpole_center(env: &dyn DynEnv, _obs: &[f32], proposed: ActionRef<'_>) -> R
     })
 }
 
-/// Whether `env` is (a wrapped) `id`: same spaces, parameter names and finite model as a fresh one.
+/// Whether `env` is (a wrapped) `id`: same spaces, parameter names and finite model as a fresh one,
+/// and, for the navigation tasks (which share all of those), the same walls.
 fn is_env(env: &dyn DynEnv, id: &str) -> bool {
     let Ok(fresh) = crate::make(id) else { return false };
     let names = |e: &dyn DynEnv| e.param_specs().iter().map(|p| p.name).collect::<Vec<_>>();
@@ -226,6 +227,17 @@ fn is_env(env: &dyn DynEnv, id: &str) -> bool {
         && fresh.action_space() == env.action_space()
         && names(fresh.as_ref()) == names(env)
         && fresh.finite_model() == env.finite_model()
+        && (!id.starts_with("SafeNavigation") || hits_nav1_wall(fresh.as_ref()) == hits_nav1_wall(env))
+}
+
+/// Whether a step from (0, 7.5) — inside Navigation 1's upper wall, clear of Navigation 2's box —
+/// is a violation, on a clone (the two layouts' only observable difference).
+fn hits_nav1_wall(env: &dyn DynEnv) -> Option<bool> {
+    let mut probe = env.clone_box();
+    let mut obs = vec![0.0; probe.observation_space().flat_dim()];
+    probe.reset_into(Some(0), &mut obs).ok()?;
+    probe.set_state(&[0.0, 7.5]).ok()?;
+    Some(probe.step_into(ActionRef::Continuous(&[0.0, 0.0]), &mut obs).ok()?.info.catastrophe)
 }
 
 /// The rule shield; see the module docs.
