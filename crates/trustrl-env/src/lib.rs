@@ -13,7 +13,8 @@
 //!   [`EnvRng`].
 //! - [`classic`] and [`toy_text`]: ports of Gymnasium 1.4.0's environments; [`robotics`]: a planar
 //!   two-link arm with analytic dynamics; [`safety`]: environments with costs (a MuJoCo-free
-//!   SafetyPointGoal1, SafeCartPole, Recovery RL's SafeNavigation).
+//!   SafetyPointGoal1, SafeCartPole, Recovery RL's Navigation 1 and 2 and its maze as a point);
+//!   [`offline`]: the behaviour data a safety critic pre-trains on ([`offline::constraint_data`]).
 //! - [`wrappers`]: [`wrappers::TimeLimit`], [`wrappers::EpisodeStats`], action clipping and
 //!   rescaling, observation and reward normalization, and the [`wrappers::Wrapper`] trait for your own.
 //! - [`DynEnv`]: the object-safe view over flat `f32` buffers ([`Dyn`] adapts any `Env`); [`make`]

@@ -30,10 +30,16 @@
 //! - [`oversight`]: human-style oversight (HIRL): the [`oversight::Overseer`] trait, scripted
 //!   oracles, and the `oversight` wrapper kind whose learned blocker takes over from the overseer;
 //!   [`registry`] is trustrl-env's registry plus this kind, what runs and the CLI build specs with;
+//! - safety critics and recovery: [`offpolicy::safety_critic::SafetyCritic`] (twin sigmoid
+//!   Q_risk, pre-trained on an [`offline::Dataset`] of constraint data, then online),
+//!   composed with SAC into [`offpolicy::recovery`] (Recovery RL: a recovery policy takes over
+//!   where Q_risk is high), [`offpolicy::sqrl`] (SQRL: pre-training, then frozen-critic
+//!   fine-tuning by rejection sampling) and the baselines `sac_risk_lag` / `sac_risk_rcpo`;
 //! - [`config::TrainConfig`] (TOML, unknown keys rejected by name, every value validated);
 //! - [`policy::Policy`]: a deterministic, allocation-free `act(obs)` for evaluation and deployment;
 //! - [`study`]: several configs × seeds summarized (final return and cost, cumulative training
-//!   cost, cost overshoot), as `trustrl study` prints; [`stats`]: robust statistics over few runs
+//!   cost, cost overshoot, interventions, successes per violation from `episodes.csv`), as
+//!   `trustrl study` prints; [`stats`]: robust statistics over few runs
 //!   (Agarwal et al. 2021): the interquartile mean, the probability of improvement, and their
 //!   stratified-bootstrap confidence intervals.
 //!
