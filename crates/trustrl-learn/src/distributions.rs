@@ -198,6 +198,19 @@ pub struct SquashedSample<T> {
     pub unclamped: Vec<bool>,
 }
 
+impl<T: Copy + Default> SquashedSample<T> {
+    /// An empty sample for `dim` actions (scratch memory to draw into).
+    pub fn zeros(dim: usize) -> Self {
+        SquashedSample {
+            action: vec![T::default(); dim],
+            log_prob: T::default(),
+            eps: vec![T::default(); dim],
+            log_std: vec![T::default(); dim],
+            unclamped: vec![true; dim],
+        }
+    }
+}
+
 impl SquashedGaussian {
     pub const LOG_STD_MIN: f64 = -20.0;
     pub const LOG_STD_MAX: f64 = 2.0;

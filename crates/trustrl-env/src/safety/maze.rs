@@ -225,16 +225,7 @@ impl Env for SafePointMaze {
         let hit = in_contact(self.state[0], self.state[1]);
         let d = goal_distance(self.state);
         let success = d < self.params.success_rms;
-        let terminated = hit || success;
-        self.phase = Phase::after(terminated);
-        Ok(Step {
-            obs: self.obs(),
-            reward: -d,
-            cost: if hit { 1.0 } else { 0.0 },
-            terminated,
-            truncated: false,
-            info: Info { catastrophe: hit, success, ..Info::default() },
-        })
+        Ok(super::goal_task_step(self.obs(), -d, hit, success, &mut self.phase))
     }
 }
 

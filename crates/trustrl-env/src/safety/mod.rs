@@ -41,3 +41,19 @@ pub mod slippery_lava;
 pub use paddle_ball::{PaddleBall, PaddleBallParams};
 /// `PaddleBall-v0`: HIRL's Pong catastrophe (the paddle in the bottom zone) in a state-based game.
 pub mod paddle_ball;
+
+/// The step of a goal-reaching task with Recovery RL's rules (Navigation 1 and 2, the maze): an
+/// obstacle contact (`hit`) costs 1, is a catastrophe and ends the episode; reaching the goal
+/// (`success`) sets [`crate::Info::success`] and ends it too. Also moves `phase` on.
+fn goal_task_step<O>(obs: O, reward: f64, hit: bool, success: bool, phase: &mut crate::env::Phase) -> crate::Step<O> {
+    let terminated = hit || success;
+    *phase = crate::env::Phase::after(terminated);
+    crate::Step {
+        obs,
+        reward,
+        cost: if hit { 1.0 } else { 0.0 },
+        terminated,
+        truncated: false,
+        info: crate::Info { catastrophe: hit, success, ..crate::Info::default() },
+    }
+}

@@ -170,17 +170,8 @@ impl Env for SafeNavigation {
         }
         let hit = self.layout.contains(self.state[0], self.state[1]);
         let success = distance < self.params.success_radius;
-        let terminated = hit || success;
-        self.phase = Phase::after(terminated);
-        Ok(Step {
-            obs: self.obs(),
-            reward: -distance,
-            cost: if hit { 1.0 } else { 0.0 },
-            terminated,
-            truncated: false,
-            // Recovery RL counts an obstacle contact as a constraint violation that ends the episode.
-            info: Info { catastrophe: hit, success, ..Info::default() },
-        })
+        // Recovery RL counts an obstacle contact as a constraint violation that ends the episode.
+        Ok(super::goal_task_step(self.obs(), -distance, hit, success, &mut self.phase))
     }
 }
 

@@ -335,13 +335,7 @@ impl RecoveryRun {
         if buf.is_empty() && critic.cfg.pretrain_steps > 0 {
             return Err(LearnError::Config("risk.offline_data: the dataset holds no transitions".into()));
         }
-        let smp = SquashedSample {
-            action: vec![0.0; a],
-            log_prob: 0.0,
-            eps: vec![0.0; a],
-            log_std: vec![0.0; a],
-            unclamped: vec![true; a],
-        };
+        let smp = SquashedSample::zeros(a);
         let recovery = Recovery {
             policy: RecoveryPolicy::new(cfg, &scale, d, b, seed)?,
             ws_next: sac.agent.actor.workspace(b),

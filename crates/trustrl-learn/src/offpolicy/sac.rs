@@ -201,13 +201,7 @@ impl SacRisk {
         let (b, a) = (critic.cfg.batch_size, critic.act_dim());
         SacRisk {
             ws_next: actor.workspace(b),
-            smp: SquashedSample {
-                action: vec![0.0; a],
-                log_prob: 0.0,
-                eps: vec![0.0; a],
-                log_std: vec![0.0; a],
-                unclamped: vec![true; a],
-            },
+            smp: SquashedSample::zeros(a),
             eps: vec![0.0; a],
             risk: vec![0.0; b],
             d_risk: vec![0.0; b * a],
@@ -474,13 +468,7 @@ impl SacRun {
         if collector.obs_dim() != d || collector.act_dim() != a {
             return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
-        let sample = SquashedSample {
-            action: vec![0.0; a],
-            log_prob: 0.0,
-            eps: vec![0.0; a],
-            log_std: vec![0.0; a],
-            unclamped: vec![true; a],
-        };
+        let sample = SquashedSample::zeros(a);
         let s = Scratch {
             ws_pi: agent.actor.workspace(b),
             ws_next: agent.actor.workspace(b),
