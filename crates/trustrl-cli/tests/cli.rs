@@ -333,6 +333,8 @@ fn study_trains_every_config_and_seed_and_writes_the_table_and_plot() {
     assert!(json["statistics"]["configs"][0]["final_return"]["ci"].is_null(), "{json}");
     let o = trustrl(&["study", &ppo, "--bootstrap-reps", "0", "--out", out.to_str().unwrap()]);
     assert_eq!(o.code, 2, "{}", o.stderr);
+    let o = trustrl(&["study", &ppo, "--episodes", "0", "--reuse", "--out", out.to_str().unwrap()]);
+    assert!(o.code == 2 && o.stderr.contains("--episodes"), "{}", o.stderr);
     // Without --reuse, earlier runs are not trained over.
     let before = std::fs::read(out.join("ppo-scp-s0/metrics.csv")).unwrap();
     let o = trustrl(&["study", &ppo, "--seeds", "1", "--out", out.to_str().unwrap()]);

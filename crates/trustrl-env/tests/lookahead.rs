@@ -132,6 +132,10 @@ fn the_kind_parses_its_options_and_names_the_known_backups() {
     assert!(m.contains("horizon must be in [1, 10000]"), "{m}");
     let m = err(serde_json::json!({ "kind": "lookahead_shield", "backup": "neutral", "horizn": 3 }));
     assert!(m.contains("horizn"), "{m}");
+    let m = err(serde_json::json!({ "kind": "lookahead_shield", "backup": "neutral", "detour": "yes" }));
+    assert!(m.contains("detour"), "{m}");
+    let detour = serde_json::json!({ "kind": "lookahead_shield", "backup": "pointgoal_brake_turn", "detour": true });
+    assert!(EnvMaker::builtin(config(detour)).is_ok());
     // The PointGoal backup refuses another environment.
     let cfg: EnvConfig = serde_json::from_value(serde_json::json!({
         "id": "Pendulum-v1", "wrappers": [{ "kind": "lookahead_shield", "backup": "pointgoal_brake_turn" }],
