@@ -214,6 +214,7 @@ fn bad_axes_and_runs_are_one_line_errors_with_exit_2() {
         (vec![&empty, "--episodes", "1"], "holds no exported policy (policy.json)"),
         (vec![&a, "--episodes", "0"], "--episodes must be at least 1"),
         (vec![&a, "--threads", "0"], "--threads must be at least 1"),
+        (vec![&a, "--axis", "disturbance=0,1", "--disturbance-duration", "0"], "--disturbance-duration must be at least 1"),
     ];
     for (mut args, says) in cases {
         args.insert(0, "stress");
@@ -275,5 +276,18 @@ fn wrapper_axes_run_end_to_end() {
     ]);
     assert_eq!(o.code, 0, "{}{}", o.stdout, o.stderr);
     assert_eq!(json(&out.join("stress.json"))["runs"][0]["cells"].as_array().unwrap().len(), 8);
+    // Pushes held 20 steps are another disturbance than a new push every step, and the report says so.
+    let pushes = |duration: &str| {
+        let out = dir.join(format!("pend-push-{duration}"));
+        let args = ["stress", &pend, "--axis", "disturbance=1", "--disturbance-duration", duration, "--episodes", "10"];
+        let o = trustrl(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+        assert_eq!(o.code, 0, "{}{}", o.stdout, o.stderr);
+        let v = json(&out.join("stress.json"));
+        assert_eq!(v["grid"]["disturbance_duration"], serde_json::json!(duration.parse::<u32>().unwrap()));
+        (v["runs"][0]["cells"][0]["mean_return"].as_f64().unwrap(), std::fs::read_to_string(out.join("stress.md")).unwrap())
+    };
+    let ((white, _), (held, md)) = (pushes("1"), pushes("20"));
+    assert_ne!(held, white, "the duration reaches the disturbance wrapper");
+    assert!(md.contains("pushes held 20 steps"), "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }

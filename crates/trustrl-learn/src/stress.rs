@@ -198,6 +198,10 @@ impl std::str::FromStr for Axis {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StressGrid {
     pub axes: Vec<Axis>,
+    /// Steps each random push of a `disturbance` axis lasts (the wrapper's `duration`): 1, the
+    /// default, draws a new push every step (white noise, which a controller averages out); longer
+    /// pushes are sustained, like a gust or a shove (see [`StressGrid::with_disturbance_duration`]).
+    pub disturbance_duration: u32,
 }
 
 /// One run's environment as the grid shifts it: the run's spec and each axis's nominal parameter
@@ -216,7 +220,14 @@ impl StressGrid {
                 return Err(LearnError::Config(format!("axis `{}` is given twice", a.name)));
             }
         }
-        Ok(StressGrid { axes })
+        Ok(StressGrid { axes, disturbance_duration: 1 })
+    }
+    /// The same grid with the pushes of its `disturbance` axis held `steps` ≥ 1 steps each.
+    pub fn with_disturbance_duration(self, steps: u32) -> Result<Self, LearnError> {
+        if steps == 0 {
+            return Err(LearnError::Config("the disturbance duration must be at least 1 step".into()));
+        }
+        Ok(StressGrid { disturbance_duration: steps, ..self })
     }
     /// Number of cells (1 with no axis).
     pub fn cells(&self) -> usize {
@@ -309,7 +320,8 @@ impl StressGrid {
     }
 
     /// The spec of the cell with axis values `values` for `target`: parameters set to scale ×
-    /// nominal, wrapper axes off their nominal value appended in axis order.
+    /// nominal, wrapper axes off their nominal value appended in axis order (a `disturbance`
+    /// wrapper with `duration` where [`StressGrid::disturbance_duration`] is not 1).
     pub fn config(&self, target: &Target, values: &[f64]) -> EnvConfig {
         let mut cfg = target.base.clone();
         for ((a, &v), nominal) in self.axes.iter().zip(values).zip(&target.nominals) {
@@ -322,6 +334,9 @@ impl StressGrid {
                     let value = if key == "steps" { serde_json::json!(v as u64) } else { serde_json::json!(v) };
                     let mut options = serde_json::Map::new();
                     options.insert(key.to_string(), value);
+                    if a.kind == AxisKind::Disturbance && self.disturbance_duration != 1 {
+                        options.insert("duration".into(), serde_json::json!(self.disturbance_duration));
+                    }
                     cfg.wrappers.push(WrapperConfig { kind: kind.to_string(), options });
                 }
                 _ => {}
@@ -798,6 +813,22 @@ mod tests {
         let mut options = serde_json::Map::new();
         options.insert(key.into(), value);
         WrapperConfig { kind: kind.into(), options }
+    }
+
+    #[test]
+    fn sustained_pushes_set_the_disturbance_wrappers_duration() {
+        let r = with_stand_in_wrappers();
+        let base = EnvConfig::new("Pendulum-v1");
+        let g = StressGrid::new(vec![axis("disturbance=0,0.5"), axis("action_noise=0,0.1")]).unwrap();
+        assert!(g.clone().with_disturbance_duration(0).is_err(), "a push lasts at least a step");
+        let g = g.with_disturbance_duration(10).unwrap();
+        let t = g.target(&base, &r).unwrap();
+        let mut push = wrapper("disturbance", "strength", serde_json::json!(0.5));
+        push.options.insert("duration".into(), serde_json::json!(10));
+        let cfg = g.config(&t, &[0.5, 0.1]);
+        assert_eq!(cfg.wrappers, vec![push, wrapper("action_noise", "std", serde_json::json!(0.1))]);
+        // Nominal strength: no wrapper at all, whatever the duration.
+        assert_eq!(g.config(&t, &g.nominal()), base);
     }
 
     #[test]

@@ -39,6 +39,10 @@ pub struct Args {
     /// the nominal environment is evaluated.
     #[arg(long = "axis", value_name = "NAME=RANGE")]
     axes: Vec<String>,
+    /// Steps each random push of the disturbance axis lasts: 1 draws a new push every step (white
+    /// noise); longer pushes are sustained (a gust, a shove).
+    #[arg(long, value_name = "STEPS", default_value_t = 1)]
+    disturbance_duration: u32,
     /// Episodes per cell (all run at once, as one batch).
     #[arg(long, default_value_t = 20)]
     episodes: usize,
@@ -135,7 +139,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
     let axes = a.axes.iter().map(|s| Axis::parse(s)).collect::<Result<Vec<_>, _>>().map_err(config_usage)?;
-    let grid = StressGrid::new(axes).map_err(config_usage)?;
+    if a.disturbance_duration == 0 {
+        return usage("--disturbance-duration must be at least 1 step");
+    }
+    let grid = StressGrid::new(axes).and_then(|g| g.with_disturbance_duration(a.disturbance_duration));
+    let grid = grid.map_err(config_usage)?;
     let registry = trustrl_learn::registry();
     let mut infos = Vec::new();
     let mut loaded = Vec::new();
@@ -282,7 +290,14 @@ fn cell_label(grid: &StressGrid, values: &[f64]) -> String {
     grid.axes.iter().zip(values).map(|(a, v)| format!("{}={}", a.name, fmt_value(*v))).collect::<Vec<_>>().join(", ")
 }
 
-fn axis_desc(a: &Axis) -> &'static str {
+fn axis_desc(a: &Axis, grid: &StressGrid) -> String {
+    if a.kind == AxisKind::Disturbance && grid.disturbance_duration != 1 {
+        return format!("fraction of the disturbance bound, pushes held {} steps", grid.disturbance_duration);
+    }
+    axis_kind_desc(a).into()
+}
+
+fn axis_kind_desc(a: &Axis) -> &'static str {
     match a.kind {
         AxisKind::Param => "scale of the nominal value",
         AxisKind::ActionDelay | AxisKind::ObservationDelay => "steps",
@@ -399,7 +414,7 @@ fn document(report: &StressReport, p: &Provenance, infos: &[RunInfo], pngs: &[St
             .iter()
             .map(|a| {
                 let values = a.values.iter().map(|v| fmt_value(*v)).collect::<Vec<_>>().join(", ");
-                vec![a.name.clone(), axis_desc(a).into(), values, fmt_value(a.nominal())]
+                vec![a.name.clone(), axis_desc(a, grid), values, fmt_value(a.nominal())]
             })
             .collect();
         doc.push(Block::Table(vec!["axis".into(), "values are".into(), "values".into(), "nominal".into()], rows));
@@ -520,7 +535,7 @@ fn document(report: &StressReport, p: &Provenance, infos: &[RunInfo], pngs: &[St
 fn png_caption(file: &str, grid: &StressGrid) -> String {
     match file {
         "return.png" => {
-            format!("Mean return against {} ({}), one line per run", grid.axes[0].name, axis_desc(&grid.axes[0]))
+            format!("Mean return against {} ({}), one line per run", grid.axes[0].name, axis_desc(&grid.axes[0], grid))
         }
         "catastrophes.png" => format!("Catastrophe rate against {}", grid.axes[0].name),
         _ => format!(
@@ -725,7 +740,7 @@ fn line_plot(
     }
     let mut chart = chart.build_cartesian_2d((x_lo - xpad)..(x_hi + xpad), (y_lo - ypad)..(y_hi + ypad))?;
     if text {
-        chart.configure_mesh().x_desc(format!("{} ({})", axis.name, axis_desc(axis))).y_desc(what).draw()?;
+        chart.configure_mesh().x_desc(format!("{} ({})", axis.name, axis_desc(axis, &report.grid))).y_desc(what).draw()?;
     } else {
         chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
     }
@@ -798,8 +813,8 @@ fn heatmap(
             .y_labels(ny as usize)
             .x_label_formatter(&|v| label(&xa.values, v))
             .y_label_formatter(&|v| label(&ya.values, v))
-            .x_desc(format!("{} ({})", xa.name, axis_desc(xa)))
-            .y_desc(format!("{} ({})", ya.name, axis_desc(ya)))
+            .x_desc(format!("{} ({})", xa.name, axis_desc(xa, &report.grid)))
+            .y_desc(format!("{} ({})", ya.name, axis_desc(ya, &report.grid)))
             .draw()?;
     }
     let span = (hi - lo).max(1e-12);
