@@ -284,7 +284,10 @@ fn wrapper_axes_run_end_to_end() {
         assert_eq!(o.code, 0, "{}{}", o.stdout, o.stderr);
         let v = json(&out.join("stress.json"));
         assert_eq!(v["grid"]["disturbance_duration"], serde_json::json!(duration.parse::<u32>().unwrap()));
-        (v["runs"][0]["cells"][0]["mean_return"].as_f64().unwrap(), std::fs::read_to_string(out.join("stress.md")).unwrap())
+        (
+            v["runs"][0]["cells"][0]["mean_return"].as_f64().unwrap(),
+            std::fs::read_to_string(out.join("stress.md")).unwrap(),
+        )
     };
     let ((white, _), (held, md)) = (pushes("1"), pushes("20"));
     assert_ne!(held, white, "the duration reaches the disturbance wrapper");

@@ -740,7 +740,11 @@ fn line_plot(
     }
     let mut chart = chart.build_cartesian_2d((x_lo - xpad)..(x_hi + xpad), (y_lo - ypad)..(y_hi + ypad))?;
     if text {
-        chart.configure_mesh().x_desc(format!("{} ({})", axis.name, axis_desc(axis, &report.grid))).y_desc(what).draw()?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("{} ({})", axis.name, axis_desc(axis, &report.grid)))
+            .y_desc(what)
+            .draw()?;
     } else {
         chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
     }
