@@ -147,12 +147,13 @@ fn plot(curves: &[Vec<(f64, Estimate)>], path: &std::path::Path) -> Result<(), E
     root.fill(&WHITE)?;
     let x_hi = curves.iter().flatten().map(|p| p.0).fold(0.0, f64::max);
     let y_lo = curves.iter().flatten().map(|p| p.1.ci.map_or(p.1.point, |c| c.lo)).fold(0.0f64, f64::min);
+    let y_hi = curves.iter().flatten().map(|p| p.1.ci.map_or(p.1.point, |c| c.hi)).fold(1.05f64, f64::max);
     let mut chart = ChartBuilder::on(&root)
         .margin(20)
         .caption("SAC on Pendulum-v1 with an action delay (IQM, 95 % CI)", ("sans-serif", 22))
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(-0.2..x_hi + 0.2, (y_lo - 0.05)..1.1)?;
+        .build_cartesian_2d(-0.2..x_hi + 0.2, (y_lo - 0.05)..(y_hi + 0.05))?;
     chart.configure_mesh().x_desc("action delay n (steps of 0.05 s)").y_desc("normalized return").draw()?;
     for (i, (curve, name)) in curves.iter().zip(VARIANTS).enumerate() {
         let color = Palette99::pick(i).to_rgba();
