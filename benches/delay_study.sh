@@ -19,7 +19,8 @@ jobs=${JOBS:-2}
 out=${OUT:-runs/delay-study}
 delays=${DELAYS:-0 1 2 3 4}
 steps=${STEPS:-20000}
-cargo build --release -q -p trustrl-cli -p trustrl-learn --example delay_table
+cargo build --release -q -p trustrl-cli
+cargo build --release -q -p trustrl-cli --example delay_table
 bin=target/release/trustrl
 grep -m1 "model name" /proc/cpuinfo | sed 's/.*: /cpu: /'
 mkdir -p "$out/configs"
