@@ -3,9 +3,10 @@
 //! An [`Axis`] names one thing to vary and its values: a physical parameter (values are **scales**
 //! of the nominal value, the spec's or the environment's default), an action or observation delay
 //! (integer steps), observation or action noise (a standard deviation), an actuator gain, or a
-//! disturbance strength (a fraction of the environment's disturbance bound). A [`StressGrid`] is
-//! the product of its axes' values; each cell is the run's deployment spec with the cell's values
-//! applied ([`StressGrid::config`]): parameters set in `params`, the robustness wrappers
+//! disturbance strength (a fraction of the environment's disturbance bound; each random push is
+//! held [`StressGrid::disturbance_duration`] steps, 1 by default). A [`StressGrid`] is the product
+//! of its axes' values; each cell is the run's deployment spec with the cell's values applied
+//! ([`StressGrid::config`]): parameters set in `params`, the robustness wrappers
 //! (`action_delay`, `observation_delay`, `observation_noise`, `action_noise`, `actuator_gain`,
 //! `disturbance`) appended after the spec's own wrappers, closest to the policy. A value at its
 //! nominal (delay 0, noise 0, gain 1, strength 0) appends no wrapper, so the nominal cell is the
