@@ -1,0 +1,226 @@
+//! `trustrl._trustrl`: the extension module under the Python package `trustrl` (see
+//! `python/trustrl/__init__.py`, which wraps it as `gymnasium.Env`).
+//!
+//! Principal type: [`PyEnv`] (`_trustrl.Env`), one environment built from a spec (the JSON of a
+//! config's `[env]` table, or a bare id) by the same registry `trustrl train` uses, so wrappers,
+//! shields and overseers work from Python as in a run. Observations come back as `float32` bytes
+//! (the Python side views them as a NumPy array without a copy per element); actions go in as a
+//! Python int (discrete), a sequence of floats (box) or of ints (multi-discrete), checked here
+//! against the action space. Every error is a Python exception carrying the Rust message:
+//! `ValueError` for bad input (unknown id, parameter, bad action), `RuntimeError` for misuse
+//! (stepping before `reset`, after the episode ended or after `close`).
+
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use std::sync::{Arc, Mutex};
+use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvMaker, Info, Space};
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// One environment; `_trustrl.Env(spec_json)`.
+#[pyclass(name = "Env", module = "trustrl._trustrl")]
+struct PyEnv {
+    /// `None` once closed. The mutex only makes the class `Sync`, as PyO3 requires: PyO3's borrow
+    /// checking already gives `&mut self` methods exclusive access, so it is never contended.
+    env: Option<Mutex<Box<dyn DynEnv>>>,
+    obs: Vec<f32>,
+    /// Whether `step` may be called: after `reset`, until the episode ends.
+    running: bool,
+    continuous: Vec<f32>,
+    discrete: Vec<usize>,
+    spec: String,
+    max_episode_steps: Option<u32>,
+}
+
+impl PyEnv {
+    fn env(&mut self) -> PyResult<&mut Box<dyn DynEnv>> {
+        let spec = &self.spec;
+        let env =
+            self.env.as_mut().ok_or_else(|| PyRuntimeError::new_err(format!("{spec}: the environment is closed")))?;
+        // A panic inside a step poisons the lock; the environment's state is then unknown.
+        env.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{spec}: the environment failed earlier")))
+    }
+}
+
+/// `("discrete", n)`, `("box", low, high, shape)` or `("multi_discrete", nvec)`.
+fn describe(py: Python<'_>, space: &Space) -> PyResult<PyObject> {
+    Ok(match space {
+        Space::Discrete(d) => ("discrete", d.n).into_pyobject(py)?.into_any().unbind(),
+        Space::Box(b) => ("box", b.low.clone(), b.high.clone(), b.shape.clone()).into_pyobject(py)?.into_any().unbind(),
+        Space::MultiDiscrete(m) => ("multi_discrete", m.nvec.clone()).into_pyobject(py)?.into_any().unbind(),
+    })
+}
+
+/// The typed step records as a dict: `cost`, `catastrophe`, `success`, the intervention (if a
+/// layer acted) and the finished episode's summary (where a wrapper records one).
+fn info_dict<'py>(py: Python<'py>, cost: f64, info: &Info) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("cost", cost)?;
+    d.set_item("catastrophe", info.catastrophe)?;
+    d.set_item("success", info.success)?;
+    if let Some(i) = &info.intervention {
+        d.set_item("intervention", true)?;
+        d.set_item("intervention_replaced", i.replaced)?;
+        d.set_item("intervention_blocked", i.blocked)?;
+        d.set_item("intervention_penalty", i.penalty)?;
+    }
+    if let Some(e) = &info.episode {
+        let ep = PyDict::new(py);
+        ep.set_item("r", e.ret)?;
+        ep.set_item("c", e.cost)?;
+        ep.set_item("l", e.length)?;
+        d.set_item("episode", ep)?;
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl PyEnv {
+    /// Builds the environment of `spec_json`: a JSON string or object as a config's `[env]`.
+    #[new]
+    fn new(spec_json: &str) -> PyResult<Self> {
+        let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
+        let spec = config.to_string();
+        let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
+        let env = maker.make().map_err(value_error)?;
+        let obs = vec![0.0; env.observation_space().flat_dim()];
+        Ok(PyEnv {
+            obs,
+            running: false,
+            continuous: Vec::new(),
+            discrete: Vec::new(),
+            spec,
+            max_episode_steps: maker.max_episode_steps(),
+            env: Some(Mutex::new(env)),
+        })
+    }
+
+    /// The spec as `trustrl` prints it, e.g. `CartPole-v1` or `Pendulum-v1 {action_delay}`.
+    #[getter]
+    fn spec(&self) -> String {
+        self.spec.clone()
+    }
+
+    /// The time limit the environment applies itself (`None`: none).
+    #[getter]
+    fn max_episode_steps(&self) -> Option<u32> {
+        self.max_episode_steps
+    }
+
+    fn observation_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        describe(py, self.env()?.observation_space())
+    }
+
+    fn action_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        describe(py, self.env()?.action_space())
+    }
+
+    /// `(obs_bytes, info)`; `seed=None` continues the environment's own random stream.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyBytes>, Bound<'py, PyDict>)> {
+        let mut obs = std::mem::take(&mut self.obs);
+        let info = self.env()?.reset_into(seed, &mut obs).map_err(value_error);
+        self.obs = obs;
+        let info = info?;
+        self.running = true;
+        Ok((PyBytes::new(py, bytemuck_f32(&self.obs)), info_dict(py, 0.0, &info)?))
+    }
+
+    /// `(obs_bytes, reward, terminated, truncated, info)` with `info["cost"]`.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyBytes>, f64, bool, bool, Bound<'py, PyDict>)> {
+        self.env()?;
+        if !self.running {
+            return Err(PyRuntimeError::new_err(format!(
+                "{}: step() before reset(), or after the episode ended (call reset())",
+                self.spec
+            )));
+        }
+        let kind = match self.env()?.action_space() {
+            Space::Discrete(_) => 0,
+            Space::Box(_) => 1,
+            Space::MultiDiscrete(_) => 2,
+        };
+        match kind {
+            0 => {
+                let a: i64 =
+                    action.extract().map_err(|_| value_error(format!("{}: a discrete action is an int", self.spec)))?;
+                self.discrete =
+                    vec![usize::try_from(a)
+                        .map_err(|_| value_error(format!("{}: action {a} is negative", self.spec)))?];
+            }
+            1 => {
+                self.continuous = action
+                    .extract::<Vec<f32>>()
+                    .map_err(|_| value_error(format!("{}: a box action is a sequence of floats", self.spec)))?;
+            }
+            _ => {
+                self.discrete = action.extract::<Vec<usize>>().map_err(|_| {
+                    value_error(format!("{}: a multi-discrete action is a sequence of ints ≥ 0", self.spec))
+                })?;
+            }
+        }
+        let (continuous, discrete) = (std::mem::take(&mut self.continuous), std::mem::take(&mut self.discrete));
+        let a = match kind {
+            0 => ActionRef::Discrete(discrete[0]),
+            1 => ActionRef::Continuous(&continuous),
+            _ => ActionRef::MultiDiscrete(&discrete),
+        };
+        let mut obs = std::mem::take(&mut self.obs);
+        let t = self.env().and_then(|env| env.step_into(a, &mut obs).map_err(value_error));
+        self.obs = obs;
+        (self.continuous, self.discrete) = (continuous, discrete);
+        let t = t?;
+        if t.terminated || t.truncated {
+            self.running = false;
+        }
+        Ok((
+            PyBytes::new(py, bytemuck_f32(&self.obs)),
+            t.reward,
+            t.terminated,
+            t.truncated,
+            info_dict(py, t.cost, &t.info)?,
+        ))
+    }
+
+    /// Frees the environment; any later call raises `RuntimeError`.
+    fn close(&mut self) {
+        self.env = None;
+        self.running = false;
+    }
+}
+
+/// The bytes of `v` in native order (NumPy's `frombuffer(..., float32)` reads them back).
+fn bytemuck_f32(v: &[f32]) -> &[u8] {
+    // SAFETY: f32 has no padding and any byte pattern is a valid u8; the length is 4·len.
+    unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
+}
+
+/// The registered environment ids with their time limits and one-line descriptions.
+#[pyfunction]
+fn registered() -> Vec<(String, Option<u32>, String)> {
+    trustrl_learn::registry()
+        .envs()
+        .iter()
+        .map(|s| (s.id.to_string(), s.max_episode_steps, s.description.to_string()))
+        .collect()
+}
+
+#[pymodule]
+fn _trustrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEnv>()?;
+    m.add_function(wrap_pyfunction!(registered, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,135 @@
+"""trustrl from Python: its environments as ``gymnasium.Env``.
+
+``trustrl.make(id_or_spec, **params)`` builds any registered environment, or any environment spec
+(the dict of a config's ``[env]`` table: ``id``, ``params``, ``options``, ``wrappers``, shields
+included), in Rust, with the dynamics that replay Gymnasium's reference episodes exactly.
+Importing the package registers every environment with Gymnasium as ``trustrl/<Id>``, so
+``gymnasium.make("trustrl/CartPole-v1")`` works too.
+
+A step returns Gymnasium's 5-tuple: float32 observations, a Python float reward, Python bool
+flags, and ``info`` with ``cost`` (every trustrl step carries one) and ``catastrophe``,
+``success`` and the intervention record of a shield or overseer when one acted. Bad input (an unknown id or parameter, an action of the
+wrong type or shape, a discrete action out of range, a NaN) raises ``ValueError`` with the Rust
+message (box actions outside their bounds go to the environment, as in Gymnasium); stepping before
+``reset``, after the episode ended or after ``close`` raises ``RuntimeError``.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Optional, Union
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import _trustrl
+
+__version__: str = _trustrl.__version__
+__all__ = ["TrustrlEnv", "make", "registered"]
+
+
+def registered() -> list[str]:
+    """The ids of the registered environments."""
+    return [entry[0] for entry in _trustrl.registered()]
+
+
+def _space(desc: tuple) -> spaces.Space:
+    kind = desc[0]
+    if kind == "discrete":
+        return spaces.Discrete(int(desc[1]))
+    if kind == "box":
+        shape = tuple(int(n) for n in desc[3])
+        low = np.asarray(desc[1], dtype=np.float32).reshape(shape)
+        high = np.asarray(desc[2], dtype=np.float32).reshape(shape)
+        return spaces.Box(low, high, shape=shape, dtype=np.float32)
+    return spaces.MultiDiscrete(np.asarray(desc[1], dtype=np.int64))
+
+
+def _spec_dict(spec: Union[str, dict], params: dict) -> dict:
+    if isinstance(spec, str):
+        cfg: dict = {"id": spec}
+    elif isinstance(spec, dict):
+        cfg = dict(spec)
+    else:
+        raise TypeError(f"an environment is an id (str) or a spec (dict), not {type(spec).__name__}")
+    if params:
+        cfg["params"] = {**cfg.get("params", {}), **params}
+    return cfg
+
+
+class TrustrlEnv(gym.Env):
+    """A trustrl environment behind Gymnasium's ``Env`` contract (see the module docs)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, spec: Union[str, dict] = "CartPole-v1", **params: float) -> None:
+        self._env = _trustrl.Env(json.dumps(_spec_dict(spec, params)))
+        self.observation_space = _space(self._env.observation_space())
+        self.action_space = _space(self._env.action_space())
+        self._obs_shape = self.observation_space.shape or ()
+        self._discrete_obs = isinstance(self.observation_space, spaces.Discrete)
+
+    @property
+    def trustrl_spec(self) -> str:
+        """The spec as trustrl prints it, e.g. ``Pendulum-v1 {action_delay}``."""
+        return self._env.spec
+
+    def _obs(self, raw: bytes):
+        obs = np.frombuffer(raw, dtype=np.float32)
+        if self._discrete_obs:
+            return int(obs[0])
+        if isinstance(self.observation_space, spaces.MultiDiscrete):
+            return obs.astype(np.int64)
+        return obs.reshape(self._obs_shape).copy()
+
+    def _action(self, action: Any):
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            a = np.asarray(action)
+            if a.shape != () or not np.issubdtype(a.dtype, np.integer):
+                raise ValueError(f"{self.trustrl_spec}: a discrete action is one integer, got {action!r}")
+            return int(a)
+        if isinstance(space, spaces.Box):
+            try:
+                a = np.asarray(action, dtype=np.float32)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{self.trustrl_spec}: a box action is an array of floats: {e}") from None
+            if a.shape != space.shape:
+                raise ValueError(f"{self.trustrl_spec}: action shape {a.shape}, the action space's is {space.shape}")
+            return a.reshape(-1).tolist()
+        a = np.asarray(action)
+        if a.shape != space.shape or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{self.trustrl_spec}: a multi-discrete action is {space.shape} integers, got {action!r}")
+        return a.tolist()
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        raw, info = self._env.reset(seed)
+        return self._obs(raw), info
+
+    def step(self, action):
+        raw, reward, terminated, truncated, info = self._env.step(self._action(action))
+        return self._obs(raw), float(reward), bool(terminated), bool(truncated), info
+
+    def close(self) -> None:
+        self._env.close()
+        super().close()
+
+
+def make(spec: Union[str, dict], **params: float) -> TrustrlEnv:
+    """The environment ``spec`` (an id or an ``[env]`` dict) with physical ``params`` set."""
+    return TrustrlEnv(spec, **params)
+
+
+def _register() -> None:
+    for env_id, limit, _ in _trustrl.registered():
+        name = f"trustrl/{env_id}"
+        if name not in gym.registry:
+            # trustrl applies its own time limit: Gymnasium's TimeLimit would count twice.
+            gym.register(id=name, entry_point=TrustrlEnv, kwargs={"spec": env_id})
+
+
+_register()
