@@ -8,10 +8,12 @@ Importing the package registers every environment with Gymnasium as ``trustrl/<I
 
 A step returns Gymnasium's 5-tuple: float32 observations, a Python float reward, Python bool
 flags, and ``info`` with ``cost`` (every trustrl step carries one) and ``catastrophe``,
-``success`` and the intervention record of a shield or overseer when one acted. Bad input (an unknown id or parameter, an action of the
-wrong type or shape, a discrete action out of range, a NaN) raises ``ValueError`` with the Rust
-message (box actions outside their bounds go to the environment, as in Gymnasium); stepping before
-``reset``, after the episode ended or after ``close`` raises ``RuntimeError``.
+``success`` and the intervention record of a shield or overseer when one acted.
+
+Bad input (an unknown id or parameter, an action of the wrong type or shape, a discrete action
+out of range, a NaN) raises ``ValueError`` with the Rust message; box actions outside their
+bounds go to the environment, as in Gymnasium. Stepping before ``reset``, after the episode ended
+or after ``close`` raises ``RuntimeError``.
 """
 
 from __future__ import annotations
