@@ -111,3 +111,29 @@ def test_stepping_after_the_end_needs_a_reset():
         env.step(0)
     env.reset()
     env.step(0)
+
+
+def _flat(obs):
+    return [float(x) for x in np.asarray(obs, dtype=np.float64).ravel()]
+
+
+def test_the_same_seed_gives_the_rust_trajectories():
+    """python/tests/data/trajectories.json is checked against the Rust environments by
+    crates/trustrl-learn/tests/python_fixture.rs; here the same seeds and actions from Python."""
+    import json
+    import pathlib
+
+    cases = json.loads((pathlib.Path(__file__).parent / "data" / "trajectories.json").read_text())
+    assert len(cases) >= 8
+    for case in cases:
+        env = trustrl.make(case["spec"])
+        obs, _ = env.reset(seed=case["seed"])
+        assert _flat(obs) == case["reset_obs"], case["spec"]
+        for t, (action, want) in enumerate(zip(case["actions"], case["steps"])):
+            obs, reward, terminated, truncated, info = env.step(action)
+            got = (_flat(obs), reward, info["cost"], terminated, truncated)
+            assert got == (want["obs"], want["reward"], want["cost"], want["terminated"], want["truncated"]), (
+                case["spec"],
+                t,
+            )
+        env.close()
