@@ -28,7 +28,7 @@ from gymnasium import spaces
 from . import _trustrl
 
 __version__: str = _trustrl.__version__
-__all__ = ["TrustrlEnv", "make", "registered"]
+__all__ = ["TrustrlEnv", "TrustrlVectorEnv", "make", "make_vec", "registered"]
 
 
 def registered() -> list[str]:
@@ -121,9 +121,89 @@ class TrustrlEnv(gym.Env):
         super().close()
 
 
+class TrustrlVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` copies of one trustrl environment stepped in Rust as a batch (the GIL released),
+    on ``threads`` threads. Autoreset is Gymnasium 1.x's NEXT_STEP (``metadata["autoreset_mode"]``):
+    the step after a copy ends resets it, with reward 0, cost 0 and both flags false. ``reset(seed=s)``
+    seeds copy ``i`` with ``s + i``, as Gymnasium does, so copy ``i`` follows ``make(spec)`` reset
+    with ``s + i``. ``infos`` holds arrays ``cost``, ``catastrophe``, ``success`` with their
+    ``_key`` masks (all true: every copy reports them every step)."""
+
+    metadata: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, spec: Union[str, dict], num_envs: int, threads: int = 1, **params: float) -> None:
+        self._envs = _trustrl.VecEnv(json.dumps(_spec_dict(spec, params)), int(num_envs), int(threads))
+        self.num_envs = int(num_envs)
+        self.single_observation_space = _space(self._envs.observation_space())
+        self.single_action_space = _space(self._envs.action_space())
+        if not isinstance(self.single_observation_space, spaces.Box):
+            raise ValueError(f"{self._envs.spec}: vector environments need a box observation space")
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._obs_shape = (self.num_envs, *self.single_observation_space.shape)
+        self._mask = np.ones(self.num_envs, dtype=bool)
+
+    @property
+    def trustrl_spec(self) -> str:
+        return self._envs.spec
+
+    def _out(self, raw):
+        obs, rewards, costs, terminated, truncated, _autoreset, catastrophe, success = raw
+        infos = {
+            "cost": np.frombuffer(costs, dtype=np.float64).copy(),
+            "_cost": self._mask.copy(),
+            "catastrophe": np.frombuffer(catastrophe, dtype=np.bool_).copy(),
+            "_catastrophe": self._mask.copy(),
+            "success": np.frombuffer(success, dtype=np.bool_).copy(),
+            "_success": self._mask.copy(),
+        }
+        return (
+            np.frombuffer(obs, dtype=np.float32).reshape(self._obs_shape).copy(),
+            np.frombuffer(rewards, dtype=np.float64).copy(),
+            np.frombuffer(terminated, dtype=np.bool_).copy(),
+            np.frombuffer(truncated, dtype=np.bool_).copy(),
+            infos,
+        )
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be an int >= 0 (copy i gets seed + i), got {seed!r}")
+        obs, _, _, _, infos = self._out(self._envs.reset(None if seed is None else int(seed)))
+        return obs, infos
+
+    def step(self, actions):
+        space = self.single_action_space
+        if isinstance(space, spaces.Discrete):
+            a = np.asarray(actions)
+            if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
+                raise ValueError(f"{self.trustrl_spec}: {self.num_envs} integer actions expected, got shape {a.shape}, dtype {a.dtype}")
+            raw = np.ascontiguousarray(a, dtype=np.int64).tobytes()
+        else:
+            try:
+                a = np.asarray(actions, dtype=np.float32)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{self.trustrl_spec}: box actions are an array of floats: {e}") from None
+            if a.shape != (self.num_envs, *space.shape):
+                raise ValueError(f"{self.trustrl_spec}: actions of shape {(self.num_envs, *space.shape)} expected, got {a.shape}")
+            raw = np.ascontiguousarray(a).tobytes()
+        return self._out(self._envs.step(raw))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._envs.close()
+
+
+def make_vec(spec: Union[str, dict], num_envs: int, threads: int = 1, **params: float) -> TrustrlVectorEnv:
+    """``num_envs`` copies of ``spec`` as a Gymnasium vector environment (see ``TrustrlVectorEnv``)."""
+    return TrustrlVectorEnv(spec, num_envs, threads, **params)
+
+
 def make(spec: Union[str, dict], **params: float) -> TrustrlEnv:
     """The environment ``spec`` (an id or an ``[env]`` dict) with physical ``params`` set."""
     return TrustrlEnv(spec, **params)
+
+
+def _vector_entry_point(spec: Union[str, dict], num_envs: int = 1, threads: int = 1, **params: float):
+    return TrustrlVectorEnv(spec, num_envs, threads, **params)
 
 
 def _register() -> None:
@@ -131,7 +211,12 @@ def _register() -> None:
         name = f"trustrl/{env_id}"
         if name not in gym.registry:
             # trustrl applies its own time limit: Gymnasium's TimeLimit would count twice.
-            gym.register(id=name, entry_point=TrustrlEnv, kwargs={"spec": env_id})
+            gym.register(
+                id=name,
+                entry_point=TrustrlEnv,
+                vector_entry_point=_vector_entry_point,
+                kwargs={"spec": env_id},
+            )
 
 
 _register()

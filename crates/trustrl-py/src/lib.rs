@@ -14,6 +14,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::sync::{Arc, Mutex};
+use trustrl_env::vector::{VecActions, VecConfig, VecEnv};
 use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvMaker, Info, Space};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -201,6 +202,156 @@ impl PyEnv {
     }
 }
 
+/// `num_envs` copies of one spec stepped as a batch (`_trustrl.VecEnv(spec_json, num_envs,
+/// threads)`), with Gymnasium 1.x's NEXT_STEP autoreset (see `trustrl_env::vector`). Buffers come
+/// back as bytes (float32 observations, float64 rewards and costs, one byte per flag); the GIL is
+/// released while the copies step.
+#[pyclass(name = "VecEnv", module = "trustrl._trustrl")]
+struct PyVecEnv {
+    /// `None` once closed; the mutex only makes the class `Sync` (see [`PyEnv::env`]).
+    envs: Option<Mutex<VecEnv>>,
+    spec: String,
+    discrete: Vec<usize>,
+    continuous: Vec<f32>,
+}
+
+impl PyVecEnv {
+    fn envs(&mut self) -> PyResult<&mut VecEnv> {
+        let spec = &self.spec;
+        let envs = self
+            .envs
+            .as_mut()
+            .ok_or_else(|| PyRuntimeError::new_err(format!("{spec}: the environments are closed")))?;
+        envs.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{spec}: the environments failed earlier")))
+    }
+}
+
+fn flags(v: &[bool]) -> Vec<u8> {
+    v.iter().map(|&b| b as u8).collect()
+}
+
+/// `(obs, rewards, costs, terminated, truncated, autoreset, catastrophe, success)` as bytes.
+type VecStep<'py> = (
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+);
+
+fn vec_out<'py>(py: Python<'py>, v: &VecEnv) -> VecStep<'py> {
+    let f64s = |x: &[f64]| PyBytes::new(py, &x.iter().flat_map(|r| r.to_ne_bytes()).collect::<Vec<u8>>());
+    let infos = v.infos();
+    (
+        PyBytes::new(py, bytemuck_f32(v.obs())),
+        f64s(v.rewards()),
+        f64s(v.costs()),
+        PyBytes::new(py, &flags(v.terminated())),
+        PyBytes::new(py, &flags(v.truncated())),
+        PyBytes::new(py, &flags(v.autoreset())),
+        PyBytes::new(py, &infos.iter().map(|i| i.catastrophe as u8).collect::<Vec<u8>>()),
+        PyBytes::new(py, &infos.iter().map(|i| i.success as u8).collect::<Vec<u8>>()),
+    )
+}
+
+#[pymethods]
+impl PyVecEnv {
+    #[new]
+    #[pyo3(signature = (spec_json, num_envs, threads=1))]
+    fn new(spec_json: &str, num_envs: usize, threads: usize) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(value_error("num_envs must be at least 1"));
+        }
+        if threads == 0 {
+            return Err(value_error("threads must be at least 1"));
+        }
+        let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
+        let spec = config.to_string();
+        let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
+        if matches!(maker.action_space(), Space::MultiDiscrete(_)) {
+            return Err(value_error(format!("{spec}: vector environments take discrete or box actions")));
+        }
+        let envs = maker.make_vec(num_envs, VecConfig { threads, ..VecConfig::default() }).map_err(value_error)?;
+        Ok(PyVecEnv { envs: Some(Mutex::new(envs)), spec, discrete: Vec::new(), continuous: Vec::new() })
+    }
+
+    #[getter]
+    fn spec(&self) -> String {
+        self.spec.clone()
+    }
+
+    fn observation_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        describe(py, self.envs()?.observation_space())
+    }
+
+    fn action_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        describe(py, self.envs()?.action_space())
+    }
+
+    /// Resets every copy (copy `i` seeded `seed + i`); the step buffers as bytes.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<VecStep<'py>> {
+        let envs = self.envs()?;
+        py.allow_threads(|| envs.reset(seed)).map_err(value_error)?;
+        Ok(vec_out(py, envs))
+    }
+
+    /// One step of every copy from `actions`: the bytes of `num_envs` int64 indices (discrete) or
+    /// `num_envs × act_dim` float32 values (box), copy-major.
+    fn step<'py>(&mut self, py: Python<'py>, actions: &[u8]) -> PyResult<VecStep<'py>> {
+        let (mut discrete, mut continuous) = (std::mem::take(&mut self.discrete), std::mem::take(&mut self.continuous));
+        let spec = self.spec.clone();
+        let envs = self.envs()?;
+        let n = envs.num_envs();
+        let result = match envs.action_space() {
+            Space::Discrete(_) => {
+                if actions.len() != 8 * n {
+                    Err(value_error(format!("{spec}: {n} int64 actions are {} bytes, got {}", 8 * n, actions.len())))
+                } else {
+                    discrete.clear();
+                    let mut bad = None;
+                    for c in actions.chunks_exact(8) {
+                        let a = i64::from_ne_bytes(c.try_into().unwrap_or_default());
+                        match usize::try_from(a) {
+                            Ok(a) => discrete.push(a),
+                            Err(_) => bad = Some(a),
+                        }
+                    }
+                    match bad {
+                        Some(a) => Err(value_error(format!("{spec}: action {a} is negative"))),
+                        None => py.allow_threads(|| envs.step(VecActions::Discrete(&discrete))).map_err(value_error),
+                    }
+                }
+            }
+            space => {
+                let want = 4 * n * space.flat_dim();
+                if actions.len() != want {
+                    Err(value_error(format!(
+                        "{spec}: {n} × {} float32 actions are {want} bytes, got {}",
+                        space.flat_dim(),
+                        actions.len()
+                    )))
+                } else {
+                    continuous.clear();
+                    continuous
+                        .extend(actions.chunks_exact(4).map(|c| f32::from_ne_bytes(c.try_into().unwrap_or_default())));
+                    py.allow_threads(|| envs.step(VecActions::Continuous(&continuous))).map_err(value_error)
+                }
+            }
+        };
+        (self.discrete, self.continuous) = (discrete, continuous);
+        result?;
+        Ok(vec_out(py, self.envs()?))
+    }
+
+    fn close(&mut self) {
+        self.envs = None;
+    }
+}
+
 /// The bytes of `v` in native order (NumPy's `frombuffer(..., float32)` reads them back).
 fn bytemuck_f32(v: &[f32]) -> &[u8] {
     // SAFETY: f32 has no padding and any byte pattern is a valid u8; the length is 4·len.
@@ -220,6 +371,7 @@ fn registered() -> Vec<(String, Option<u32>, String)> {
 #[pymodule]
 fn _trustrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
+    m.add_class::<PyVecEnv>()?;
     m.add_function(wrap_pyfunction!(registered, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
