@@ -30,19 +30,31 @@ struct PyEnv {
     obs: Vec<f32>,
     /// Whether `step` may be called: after `reset`, until the episode ends.
     running: bool,
+    kind: ActionKind,
     continuous: Vec<f32>,
     discrete: Vec<usize>,
     spec: String,
     max_episode_steps: Option<u32>,
 }
 
+/// How `step` reads a Python action: the action space's kind, fixed at construction.
+#[derive(Debug, Clone, Copy)]
+enum ActionKind {
+    Discrete,
+    Box,
+    MultiDiscrete,
+}
+
+/// The environment unless closed. A panic inside a step poisons the lock; the environment's
+/// state is then unknown, so it is refused too.
+fn live<'a, T>(env: &'a mut Option<Mutex<T>>, spec: &str) -> PyResult<&'a mut T> {
+    let env = env.as_mut().ok_or_else(|| PyRuntimeError::new_err(format!("{spec}: the environment is closed")))?;
+    env.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{spec}: the environment failed earlier")))
+}
+
 impl PyEnv {
     fn env(&mut self) -> PyResult<&mut Box<dyn DynEnv>> {
-        let spec = &self.spec;
-        let env =
-            self.env.as_mut().ok_or_else(|| PyRuntimeError::new_err(format!("{spec}: the environment is closed")))?;
-        // A panic inside a step poisons the lock; the environment's state is then unknown.
-        env.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{spec}: the environment failed earlier")))
+        live(&mut self.env, &self.spec)
     }
 }
 
@@ -88,8 +100,14 @@ impl PyEnv {
         let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
         let env = maker.make().map_err(value_error)?;
         let obs = vec![0.0; env.observation_space().flat_dim()];
+        let kind = match env.action_space() {
+            Space::Discrete(_) => ActionKind::Discrete,
+            Space::Box(_) => ActionKind::Box,
+            Space::MultiDiscrete(_) => ActionKind::MultiDiscrete,
+        };
         Ok(PyEnv {
             obs,
+            kind,
             running: false,
             continuous: Vec::new(),
             discrete: Vec::new(),
@@ -148,40 +166,29 @@ impl PyEnv {
                 self.spec
             )));
         }
-        let kind = match self.env()?.action_space() {
-            Space::Discrete(_) => 0,
-            Space::Box(_) => 1,
-            Space::MultiDiscrete(_) => 2,
-        };
-        match kind {
-            0 => {
+        let spec = &self.spec;
+        let action = match self.kind {
+            ActionKind::Discrete => {
                 let a: i64 =
-                    action.extract().map_err(|_| value_error(format!("{}: a discrete action is an int", self.spec)))?;
-                self.discrete =
-                    vec![usize::try_from(a)
-                        .map_err(|_| value_error(format!("{}: action {a} is negative", self.spec)))?];
+                    action.extract().map_err(|_| value_error(format!("{spec}: a discrete action is an int")))?;
+                ActionRef::Discrete(
+                    usize::try_from(a).map_err(|_| value_error(format!("{spec}: action {a} is negative")))?,
+                )
             }
-            1 => {
+            ActionKind::Box => {
                 self.continuous = action
                     .extract::<Vec<f32>>()
-                    .map_err(|_| value_error(format!("{}: a box action is a sequence of floats", self.spec)))?;
+                    .map_err(|_| value_error(format!("{spec}: a box action is a sequence of floats")))?;
+                ActionRef::Continuous(&self.continuous)
             }
-            _ => {
-                self.discrete = action.extract::<Vec<usize>>().map_err(|_| {
-                    value_error(format!("{}: a multi-discrete action is a sequence of ints ≥ 0", self.spec))
-                })?;
+            ActionKind::MultiDiscrete => {
+                self.discrete = action
+                    .extract::<Vec<usize>>()
+                    .map_err(|_| value_error(format!("{spec}: a multi-discrete action is a sequence of ints ≥ 0")))?;
+                ActionRef::MultiDiscrete(&self.discrete)
             }
-        }
-        let (continuous, discrete) = (std::mem::take(&mut self.continuous), std::mem::take(&mut self.discrete));
-        let a = match kind {
-            0 => ActionRef::Discrete(discrete[0]),
-            1 => ActionRef::Continuous(&continuous),
-            _ => ActionRef::MultiDiscrete(&discrete),
         };
-        let mut obs = std::mem::take(&mut self.obs);
-        let t = self.env().and_then(|env| env.step_into(a, &mut obs).map_err(value_error));
-        self.obs = obs;
-        (self.continuous, self.discrete) = (continuous, discrete);
+        let t = live(&mut self.env, spec)?.step_into(action, &mut self.obs).map_err(value_error);
         let t = t?;
         if t.terminated || t.truncated {
             self.running = false;
@@ -217,12 +224,7 @@ struct PyVecEnv {
 
 impl PyVecEnv {
     fn envs(&mut self) -> PyResult<&mut VecEnv> {
-        let spec = &self.spec;
-        let envs = self
-            .envs
-            .as_mut()
-            .ok_or_else(|| PyRuntimeError::new_err(format!("{spec}: the environments are closed")))?;
-        envs.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{spec}: the environments failed earlier")))
+        live(&mut self.envs, &self.spec)
     }
 }
 
