@@ -19,7 +19,9 @@ or after ``close`` raises ``RuntimeError``.
 from __future__ import annotations
 
 import json
-from typing import Any, Optional, Union
+import os
+import pathlib
+from typing import Any, Callable, Iterable, Mapping, Optional, Union
 
 import gymnasium as gym
 import numpy as np
@@ -28,7 +30,7 @@ from gymnasium import spaces
 from . import _trustrl
 
 __version__: str = _trustrl.__version__
-__all__ = ["TrustrlEnv", "TrustrlVectorEnv", "make", "make_vec", "registered"]
+__all__ = ["Policy", "TrustrlEnv", "TrustrlVectorEnv", "load_policy", "make", "make_vec", "registered", "train"]
 
 
 def registered() -> list[str]:
@@ -200,6 +202,85 @@ def make_vec(spec: Union[str, dict], num_envs: int, threads: int = 1, **params: 
 def make(spec: Union[str, dict], **params: float) -> TrustrlEnv:
     """The environment ``spec`` (an id or an ``[env]`` dict) with physical ``params`` set."""
     return TrustrlEnv(spec, **params)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"override value {v!r}: a bool, number, string or list of them")
+
+
+def train(
+    config: Union[str, os.PathLike],
+    *,
+    seed: Optional[int] = None,
+    out: Union[str, os.PathLike, None] = None,
+    overrides: Union[Mapping[str, Any], Iterable[str]] = (),
+    resume: bool = False,
+    force: bool = False,
+    progress: Optional[Callable[[int, int, float, float], None]] = None,
+) -> dict:
+    """Trains a config file as ``trustrl train`` does and returns its ``summary.json`` as a dict.
+
+    ``overrides`` are ``{"ppo.n_envs": 4}`` or ``["ppo.n_envs=4"]`` (``--set``); ``out`` defaults to
+    ``runs/<config name>-s<seed>``; a folder holding another run is refused unless ``force``
+    (or ``resume``, to continue it from its checkpoint). The GIL is released while training;
+    ``progress(timesteps, planned_timesteps, episode_return, steps_per_s)`` is called after every
+    logged unit (an exception it raises is re-raised when the run ends). Bad configs raise
+    ``ValueError`` naming the key; I/O failures and divergence ``RuntimeError``.
+    """
+    path = pathlib.Path(config)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ValueError(f"cannot read {path}: {e}") from None
+    if isinstance(overrides, Mapping):
+        sets = [f"{k}={_toml_value(v)}" for k, v in overrides.items()]
+    else:
+        sets = [str(o) for o in overrides]
+    if seed is not None:
+        sets.append(f"seed={int(seed)}")
+    if out is None:
+        chosen = seed
+        if chosen is None:
+            import tomllib
+
+            chosen = tomllib.loads(text).get("seed", 0)
+        out = pathlib.Path("runs") / f"{path.stem}-s{chosen}"
+    summary = _trustrl.train(text, os.fspath(out), sets, resume, force, progress)
+    return json.loads(summary)
+
+
+class Policy:
+    """An exported policy (a run folder, or a folder written by ``trustrl export``):
+    ``act(obs)`` gives the deterministic actions for one observation or a batch of them."""
+
+    def __init__(self, path: Union[str, os.PathLike]) -> None:
+        self._policy = _trustrl.Policy(os.fspath(path))
+        self.obs_dim: int = self._policy.obs_dim
+
+    def act(self, obs):
+        x = np.asarray(obs, dtype=np.float32)
+        single = x.ndim == 1
+        if x.shape[-1:] != (self.obs_dim,) or x.ndim not in (1, 2):
+            raise ValueError(f"observations of shape ({self.obs_dim},) or (n, {self.obs_dim}) expected, got {x.shape}")
+        discrete, raw = self._policy.act(np.ascontiguousarray(x.reshape(-1, self.obs_dim)).tobytes())
+        if discrete:
+            a = np.frombuffer(raw, dtype=np.int64).copy()
+            return int(a[0]) if single else a
+        a = np.frombuffer(raw, dtype=np.float32).reshape(x.reshape(-1, self.obs_dim).shape[0], -1).copy()
+        return a[0] if single else a
+
+
+def load_policy(path: Union[str, os.PathLike]) -> Policy:
+    """The exported policy of a run folder (``policy.json`` + ``policy.safetensors``)."""
+    return Policy(path)
 
 
 def _vector_entry_point(spec: Union[str, dict], num_envs: int = 1, threads: int = 1, **params: float):

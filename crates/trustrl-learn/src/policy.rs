@@ -123,6 +123,13 @@ pub struct BatchScratch {
     continuous: Vec<f32>,
 }
 
+impl BatchScratch {
+    /// The most rows a batch may have with this scratch.
+    pub fn capacity(&self) -> usize {
+        self.discrete.len()
+    }
+}
+
 impl Policy {
     /// Scratch for batches of up to `capacity` rows.
     pub fn batch_scratch(&self, capacity: usize) -> BatchScratch {

@@ -16,6 +16,8 @@ use pyo3::types::{PyBytes, PyDict};
 use std::sync::{Arc, Mutex};
 use trustrl_env::vector::{VecActions, VecConfig, VecEnv};
 use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvMaker, Info, Space};
+use trustrl_learn::policy::{BatchActions, BatchScratch, Policy};
+use trustrl_learn::LearnError;
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -354,6 +356,99 @@ impl PyVecEnv {
     }
 }
 
+/// An exported policy (`_trustrl.Policy(run_dir)`: a run folder or a `trustrl export` folder):
+/// deterministic actions for batches of observations in one forward pass.
+#[pyclass(name = "Policy", module = "trustrl._trustrl")]
+struct PyPolicy {
+    /// The mutex only makes the class `Sync` (see [`PyEnv::env`]).
+    policy: Mutex<(Policy, BatchScratch)>,
+    obs_dim: usize,
+    path: String,
+}
+
+#[pymethods]
+impl PyPolicy {
+    #[new]
+    fn new(run_dir: std::path::PathBuf) -> PyResult<Self> {
+        let (_, policy) = trustrl_learn::export::load_policy(&run_dir).map_err(value_error)?;
+        let obs_dim = policy.net.input_dim();
+        let scratch = policy.batch_scratch(1);
+        Ok(PyPolicy { policy: Mutex::new((policy, scratch)), obs_dim, path: run_dir.display().to_string() })
+    }
+
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Actions for the float32 bytes of `rows × obs_dim` observations: `(True, int64 bytes)` for
+    /// discrete actions, `(False, float32 bytes of rows × act_dim)` for continuous ones.
+    fn act<'py>(&mut self, py: Python<'py>, obs: &[u8]) -> PyResult<(bool, Bound<'py, PyBytes>)> {
+        let path = &self.path;
+        if !obs.len().is_multiple_of(4 * self.obs_dim) {
+            return Err(value_error(format!("{path}: observations are rows of {} float32 values", self.obs_dim)));
+        }
+        let x: Vec<f32> = obs.chunks_exact(4).map(|c| f32::from_ne_bytes(c.try_into().unwrap_or_default())).collect();
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(value_error(format!("{path}: observation value {i} is {}, not a finite number", x[i])));
+        }
+        let rows = x.len() / self.obs_dim;
+        let (policy, scratch) =
+            self.policy.get_mut().map_err(|_| PyRuntimeError::new_err(format!("{path}: the policy failed earlier")))?;
+        if scratch.capacity() < rows {
+            *scratch = policy.batch_scratch(rows);
+        }
+        Ok(match policy.act_batch(scratch, &x, &[]).map_err(value_error)? {
+            BatchActions::Discrete(a) => {
+                (true, PyBytes::new(py, &a.iter().flat_map(|&i| (i as i64).to_ne_bytes()).collect::<Vec<u8>>()))
+            }
+            BatchActions::Continuous(a) => (false, PyBytes::new(py, bytemuck_f32(a))),
+        })
+    }
+}
+
+/// Trains the config `config_toml` (a config file's text) with `overrides` (`key=value`, as
+/// `trustrl train --set`) into the run folder `out`, with the GIL released; `progress`, if given,
+/// is called with `(timesteps, planned_timesteps, episode_return, steps_per_s)` after every
+/// logged unit. Returns summary.json's text.
+#[pyfunction]
+#[pyo3(signature = (config_toml, out, overrides, resume=false, force=false, progress=None))]
+fn train(
+    py: Python<'_>,
+    config_toml: &str,
+    out: std::path::PathBuf,
+    overrides: Vec<String>,
+    resume: bool,
+    force: bool,
+    progress: Option<PyObject>,
+) -> PyResult<String> {
+    let cfg = trustrl_learn::config::TrainConfig::from_toml(config_toml, &overrides).map_err(value_error)?;
+    let opts = trustrl_learn::runner::RunOptions { resume, force, ..Default::default() };
+    let mut callback_error: Option<PyErr> = None;
+    let outcome = py.allow_threads(|| {
+        trustrl_learn::runner::run(&cfg, &out, &opts, |p| {
+            if let (Some(f), None) = (&progress, &callback_error) {
+                Python::with_gil(|py| {
+                    if let Err(e) = f.call1(py, (p.timesteps, p.planned_timesteps, p.episode_return, p.steps_per_s)) {
+                        callback_error = Some(e);
+                    }
+                });
+            }
+        })
+    });
+    if let Some(e) = callback_error {
+        return Err(e);
+    }
+    match outcome {
+        Ok(trustrl_learn::runner::Outcome::Finished(summary)) => serde_json::to_string(&summary).map_err(value_error),
+        Ok(trustrl_learn::runner::Outcome::Stopped { timesteps }) => {
+            Err(PyRuntimeError::new_err(format!("{}: stopped at {timesteps} steps", out.display())))
+        }
+        Err(e @ (LearnError::Io(_) | LearnError::Diverged { .. })) => Err(PyRuntimeError::new_err(e.to_string())),
+        Err(e) => Err(value_error(e)),
+    }
+}
+
 /// The bytes of `v` in native order (NumPy's `frombuffer(..., float32)` reads them back).
 fn bytemuck_f32(v: &[f32]) -> &[u8] {
     // SAFETY: f32 has no padding and any byte pattern is a valid u8; the length is 4·len.
@@ -374,6 +469,8 @@ fn registered() -> Vec<(String, Option<u32>, String)> {
 fn _trustrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyPolicy>()?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(registered, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
