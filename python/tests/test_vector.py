@@ -8,10 +8,19 @@ import pytest
 import trustrl
 
 
-@pytest.mark.parametrize("env_id, threads", [("CartPole-v1", 1), ("CartPole-v1", 2), ("Pendulum-v1", 1), ("SafeCartPole-v0", 1), ("SafetyPointGoal1-v0", 2)])
-def test_copies_follow_single_environments_with_next_step_autoreset(env_id, threads):
+@pytest.mark.parametrize(
+    "env_id, threads, copy",
+    [
+        ("CartPole-v1", 1, True),
+        ("CartPole-v1", 2, False),
+        ("Pendulum-v1", 1, False),
+        ("SafeCartPole-v0", 1, True),
+        ("SafetyPointGoal1-v0", 2, True),
+    ],
+)
+def test_copies_follow_single_environments_with_next_step_autoreset(env_id, threads, copy):
     n, seed = 3, 10
-    vec = trustrl.make_vec(env_id, n, threads=threads)
+    vec = trustrl.make_vec(env_id, n, threads=threads, copy=copy)
     assert vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     singles = [trustrl.make(env_id) for _ in range(n)]
     obs, infos = vec.reset(seed=seed)
@@ -39,6 +48,20 @@ def test_copies_follow_single_environments_with_next_step_autoreset(env_id, thre
             np.testing.assert_array_equal(obs[i], want_obs)
             assert (rewards[i], infos["cost"][i], terms[i], truncs[i]) == want
     assert episodes_ended > 0, "the run covered autoresets"
+
+
+def test_without_copies_the_buffers_are_reused_in_place():
+    vec = trustrl.make_vec("CartPole-v1", 4, copy=False)
+    obs0, _ = vec.reset(seed=0)
+    first = obs0.copy()
+    obs1, rewards, _, _, infos = vec.step(np.zeros(4, dtype=np.int64))
+    assert obs1 is obs0 and not np.array_equal(obs1, first), "one buffer, overwritten by the step"
+    copied = trustrl.make_vec("CartPole-v1", 4)
+    a, _ = copied.reset(seed=0)
+    b = copied.step(np.zeros(4, dtype=np.int64))[0]
+    assert a is not b
+    np.testing.assert_array_equal(a, first)
+    np.testing.assert_array_equal(b, obs1)
 
 
 def test_gymnasium_make_vec_uses_the_vector_entry_point():

@@ -129,11 +129,16 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
     the step after a copy ends resets it, with reward 0, cost 0 and both flags false. ``reset(seed=s)``
     seeds copy ``i`` with ``s + i``, as Gymnasium does, so copy ``i`` follows ``make(spec)`` reset
     with ``s + i``. ``infos`` holds arrays ``cost``, ``catastrophe``, ``success`` with their
-    ``_key`` masks (all true: every copy reports them every step)."""
+    ``_key`` masks (all true: every copy reports them every step). Results are written in place
+    into buffers allocated once; with ``copy=False`` the arrays returned are those buffers
+    themselves (no copy per step, PufferLib's way: the next step overwrites them), with the
+    default ``copy=True`` they are fresh copies as Gymnasium returns."""
 
     metadata: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
 
-    def __init__(self, spec: Union[str, dict], num_envs: int, threads: int = 1, **params: float) -> None:
+    def __init__(
+        self, spec: Union[str, dict], num_envs: int, threads: int = 1, copy: bool = True, **params: float
+    ) -> None:
         self._envs = _trustrl.VecEnv(json.dumps(_spec_dict(spec, params)), int(num_envs), int(threads))
         self.num_envs = int(num_envs)
         self.single_observation_space = _space(self._envs.observation_space())
@@ -142,61 +147,76 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"{self._envs.spec}: vector environments need a box observation space")
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
-        self._obs_shape = (self.num_envs, *self.single_observation_space.shape)
-        self._mask = np.ones(self.num_envs, dtype=bool)
+        self._copy = bool(copy)
+        n = self.num_envs
+        # Preallocated once; Rust writes each step's results into them in place (PufferLib's way).
+        self._obs = np.zeros((n, *self.single_observation_space.shape), dtype=np.float32)
+        self._rewards = np.zeros(n, dtype=np.float64)
+        self._costs = np.zeros(n, dtype=np.float64)
+        self._flags = np.zeros((4, n), dtype=np.bool_)  # terminated, truncated, catastrophe, success
+        self._out = [a.ctypes.data for a in (self._obs, self._rewards, self._costs, *self._flags)]
+        self._mask = np.ones(n, dtype=bool)
+        self._mask.flags.writeable = False
+        if isinstance(self.single_action_space, spaces.Discrete):
+            self._act_dtype, self._act_shape = np.int64, (n,)
+        else:
+            self._act_dtype, self._act_shape = np.float32, (n, *self.single_action_space.shape)
 
     @property
     def trustrl_spec(self) -> str:
         return self._envs.spec
 
-    def _out(self, raw):
-        obs, rewards, costs, terminated, truncated, _autoreset, catastrophe, success = raw
+    def _results(self):
+        c = np.copy if self._copy else (lambda a: a)
+        term, trunc, catastrophe, success = self._flags
         infos = {
-            "cost": np.frombuffer(costs, dtype=np.float64).copy(),
-            "_cost": self._mask.copy(),
-            "catastrophe": np.frombuffer(catastrophe, dtype=np.bool_).copy(),
-            "_catastrophe": self._mask.copy(),
-            "success": np.frombuffer(success, dtype=np.bool_).copy(),
-            "_success": self._mask.copy(),
+            "cost": c(self._costs),
+            "_cost": self._mask,
+            "catastrophe": c(catastrophe),
+            "_catastrophe": self._mask,
+            "success": c(success),
+            "_success": self._mask,
         }
-        return (
-            np.frombuffer(obs, dtype=np.float32).reshape(self._obs_shape).copy(),
-            np.frombuffer(rewards, dtype=np.float64).copy(),
-            np.frombuffer(terminated, dtype=np.bool_).copy(),
-            np.frombuffer(truncated, dtype=np.bool_).copy(),
-            infos,
-        )
+        return c(self._obs), c(self._rewards), c(term), c(trunc), infos
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be an int >= 0 (copy i gets seed + i), got {seed!r}")
-        obs, _, _, _, infos = self._out(self._envs.reset(None if seed is None else int(seed)))
+        obs, _, costs, _, _, _, catastrophe, success = self._envs.reset(None if seed is None else int(seed))
+        self._obs[...] = np.frombuffer(obs, dtype=np.float32).reshape(self._obs.shape)
+        self._rewards[:] = 0.0
+        self._costs[:] = np.frombuffer(costs, dtype=np.float64)
+        self._flags[:2] = False
+        self._flags[2] = np.frombuffer(catastrophe, dtype=np.bool_)
+        self._flags[3] = np.frombuffer(success, dtype=np.bool_)
+        obs, _, _, _, infos = self._results()
         return obs, infos
 
     def step(self, actions):
-        space = self.single_action_space
-        if isinstance(space, spaces.Discrete):
+        if isinstance(self.single_action_space, spaces.Discrete):
             a = np.asarray(actions)
-            if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
+            if a.shape != self._act_shape or not np.issubdtype(a.dtype, np.integer):
                 raise ValueError(f"{self.trustrl_spec}: {self.num_envs} integer actions expected, got shape {a.shape}, dtype {a.dtype}")
-            raw = np.ascontiguousarray(a, dtype=np.int64).tobytes()
         else:
             try:
                 a = np.asarray(actions, dtype=np.float32)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"{self.trustrl_spec}: box actions are an array of floats: {e}") from None
-            if a.shape != (self.num_envs, *space.shape):
-                raise ValueError(f"{self.trustrl_spec}: actions of shape {(self.num_envs, *space.shape)} expected, got {a.shape}")
-            raw = np.ascontiguousarray(a).tobytes()
-        return self._out(self._envs.step(raw))
+            if a.shape != self._act_shape:
+                raise ValueError(f"{self.trustrl_spec}: actions of shape {self._act_shape} expected, got {a.shape}")
+        a = np.ascontiguousarray(a, dtype=self._act_dtype)
+        self._envs.step_into(a.ctypes.data, a.nbytes, self._out)
+        return self._results()
 
     def close_extras(self, **kwargs: Any) -> None:
         self._envs.close()
 
 
-def make_vec(spec: Union[str, dict], num_envs: int, threads: int = 1, **params: float) -> TrustrlVectorEnv:
+def make_vec(
+    spec: Union[str, dict], num_envs: int, threads: int = 1, copy: bool = True, **params: float
+) -> TrustrlVectorEnv:
     """``num_envs`` copies of ``spec`` as a Gymnasium vector environment (see ``TrustrlVectorEnv``)."""
-    return TrustrlVectorEnv(spec, num_envs, threads, **params)
+    return TrustrlVectorEnv(spec, num_envs, threads, copy, **params)
 
 
 def make(spec: Union[str, dict], **params: float) -> TrustrlEnv:
@@ -283,8 +303,10 @@ def load_policy(path: Union[str, os.PathLike]) -> Policy:
     return Policy(path)
 
 
-def _vector_entry_point(spec: Union[str, dict], num_envs: int = 1, threads: int = 1, **params: float):
-    return TrustrlVectorEnv(spec, num_envs, threads, **params)
+def _vector_entry_point(
+    spec: Union[str, dict], num_envs: int = 1, threads: int = 1, copy: bool = True, **params: float
+):
+    return TrustrlVectorEnv(spec, num_envs, threads, copy, **params)
 
 
 def _register() -> None:

@@ -228,6 +228,53 @@ impl PyVecEnv {
     fn envs(&mut self) -> PyResult<&mut VecEnv> {
         live(&mut self.envs, &self.spec)
     }
+
+    /// Checks the bytes of one batch of actions against the action space and steps every copy
+    /// (GIL released); the results stay in the vector environment's buffers.
+    fn step_only(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<()> {
+        let (mut discrete, mut continuous) = (std::mem::take(&mut self.discrete), std::mem::take(&mut self.continuous));
+        let spec = self.spec.clone();
+        let envs = self.envs()?;
+        let n = envs.num_envs();
+        let result = match envs.action_space() {
+            Space::Discrete(_) => {
+                if actions.len() != 8 * n {
+                    Err(value_error(format!("{spec}: {n} int64 actions are {} bytes, got {}", 8 * n, actions.len())))
+                } else {
+                    discrete.clear();
+                    let mut bad = None;
+                    for c in actions.chunks_exact(8) {
+                        let a = i64::from_ne_bytes(c.try_into().unwrap_or_default());
+                        match usize::try_from(a) {
+                            Ok(a) => discrete.push(a),
+                            Err(_) => bad = Some(a),
+                        }
+                    }
+                    match bad {
+                        Some(a) => Err(value_error(format!("{spec}: action {a} is negative"))),
+                        None => py.allow_threads(|| envs.step(VecActions::Discrete(&discrete))).map_err(value_error),
+                    }
+                }
+            }
+            space => {
+                let want = 4 * n * space.flat_dim();
+                if actions.len() != want {
+                    Err(value_error(format!(
+                        "{spec}: {n} × {} float32 actions are {want} bytes, got {}",
+                        space.flat_dim(),
+                        actions.len()
+                    )))
+                } else {
+                    continuous.clear();
+                    continuous
+                        .extend(actions.chunks_exact(4).map(|c| f32::from_ne_bytes(c.try_into().unwrap_or_default())));
+                    py.allow_threads(|| envs.step(VecActions::Continuous(&continuous))).map_err(value_error)
+                }
+            }
+        };
+        (self.discrete, self.continuous) = (discrete, continuous);
+        result
+    }
 }
 
 fn flags(v: &[bool]) -> Vec<u8> {
@@ -306,49 +353,39 @@ impl PyVecEnv {
     /// One step of every copy from `actions`: the bytes of `num_envs` int64 indices (discrete) or
     /// `num_envs × act_dim` float32 values (box), copy-major.
     fn step<'py>(&mut self, py: Python<'py>, actions: &[u8]) -> PyResult<VecStep<'py>> {
-        let (mut discrete, mut continuous) = (std::mem::take(&mut self.discrete), std::mem::take(&mut self.continuous));
-        let spec = self.spec.clone();
+        self.step_only(py, actions)?;
+        Ok(vec_out(py, self.envs()?))
+    }
+
+    /// The fast path of the Python wrapper, which owns preallocated NumPy buffers: one step from
+    /// the `act_len` bytes at address `act` (int64 per copy, or float32 rows), writing
+    /// observations (float32), rewards and costs (float64), and terminated, truncated,
+    /// catastrophe and success (one byte each per copy) to the addresses in `out`, the GIL
+    /// released while the copies step. Contract (kept by `trustrl.TrustrlVectorEnv`, never exposed): every address is a
+    /// live, writable, aligned, C-contiguous array of exactly that size for the whole call.
+    fn step_into(&mut self, py: Python<'_>, act: usize, act_len: usize, out: [usize; 7]) -> PyResult<()> {
+        // SAFETY: the caller's contract above: `act` addresses `act_len` readable bytes.
+        let actions = unsafe { std::slice::from_raw_parts(act as *const u8, act_len) };
+        self.step_only(py, actions)?;
         let envs = self.envs()?;
         let n = envs.num_envs();
-        let result = match envs.action_space() {
-            Space::Discrete(_) => {
-                if actions.len() != 8 * n {
-                    Err(value_error(format!("{spec}: {n} int64 actions are {} bytes, got {}", 8 * n, actions.len())))
-                } else {
-                    discrete.clear();
-                    let mut bad = None;
-                    for c in actions.chunks_exact(8) {
-                        let a = i64::from_ne_bytes(c.try_into().unwrap_or_default());
-                        match usize::try_from(a) {
-                            Ok(a) => discrete.push(a),
-                            Err(_) => bad = Some(a),
-                        }
-                    }
-                    match bad {
-                        Some(a) => Err(value_error(format!("{spec}: action {a} is negative"))),
-                        None => py.allow_threads(|| envs.step(VecActions::Discrete(&discrete))).map_err(value_error),
-                    }
-                }
+        // The copies take microseconds: the GIL is released for the step above only.
+        // SAFETY: the caller's contract: each address holds the array of the size written here.
+        unsafe {
+            let obs = envs.obs();
+            std::ptr::copy_nonoverlapping(obs.as_ptr(), out[0] as *mut f32, obs.len());
+            std::ptr::copy_nonoverlapping(envs.rewards().as_ptr(), out[1] as *mut f64, n);
+            std::ptr::copy_nonoverlapping(envs.costs().as_ptr(), out[2] as *mut f64, n);
+            let bytes = |p: usize| std::slice::from_raw_parts_mut(p as *mut u8, n);
+            let (term, trunc, cat, succ) = (bytes(out[3]), bytes(out[4]), bytes(out[5]), bytes(out[6]));
+            for i in 0..n {
+                term[i] = envs.terminated()[i] as u8;
+                trunc[i] = envs.truncated()[i] as u8;
+                cat[i] = envs.infos()[i].catastrophe as u8;
+                succ[i] = envs.infos()[i].success as u8;
             }
-            space => {
-                let want = 4 * n * space.flat_dim();
-                if actions.len() != want {
-                    Err(value_error(format!(
-                        "{spec}: {n} × {} float32 actions are {want} bytes, got {}",
-                        space.flat_dim(),
-                        actions.len()
-                    )))
-                } else {
-                    continuous.clear();
-                    continuous
-                        .extend(actions.chunks_exact(4).map(|c| f32::from_ne_bytes(c.try_into().unwrap_or_default())));
-                    py.allow_threads(|| envs.step(VecActions::Continuous(&continuous))).map_err(value_error)
-                }
-            }
-        };
-        (self.discrete, self.continuous) = (discrete, continuous);
-        result?;
-        Ok(vec_out(py, self.envs()?))
+        }
+        Ok(())
     }
 
     fn close(&mut self) {
