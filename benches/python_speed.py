@@ -7,7 +7,8 @@ Prints steps per second and the ratio for (1) one step per call, trustrl.make ag
 gymnasium.make(...).unwrapped (no checker wrappers on either side), and (2) the vector
 environments at 64 and 512 copies: trustrl.make_vec against Gymnasium's NumPy-vectorized
 CartPoleVectorEnv (gymnasium.make_vec(..., vectorization_mode="vector_entry_point")), every copy
-pushed right each step (autoresets included). Targets: >= 2x and >= 5x.
+pushed right each step (autoresets included), trustrl with copy=True (fresh arrays, as Gymnasium
+returns) and copy=False (its preallocated buffers). Targets: >= 2x and >= 5x.
 """
 
 import argparse
@@ -50,9 +51,10 @@ def main():
     print(f"one step per call: gymnasium {g:,.0f} steps/s, trustrl {t:,.0f} steps/s, ratio {t / g:.2f}")
     for n in (64, 512):
         gv = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
-        tv = trustrl.make_vec("CartPole-v1", n)
-        g, t = vector(gv, n, a.vec_steps), vector(tv, n, a.vec_steps)
-        print(f"vector, {n} copies: gymnasium {g:,.0f} steps/s, trustrl {t:,.0f} steps/s, ratio {t / g:.2f}")
+        g = vector(gv, n, a.vec_steps)
+        for copy in (True, False):
+            t = vector(trustrl.make_vec("CartPole-v1", n, copy=copy), n, a.vec_steps)
+            print(f"vector, {n} copies: gymnasium {g:,.0f} steps/s, trustrl (copy={copy}) {t:,.0f} steps/s, ratio {t / g:.2f}")
 
 
 if __name__ == "__main__":
