@@ -61,3 +61,15 @@ def test_bad_training_input_raises_clear_errors(tmp_path):
     for bad in (np.zeros(3), np.zeros((2, 5)), np.array([np.nan, 0, 0, 0])):
         with pytest.raises(ValueError):
             policy.act(bad)
+
+
+def test_the_default_run_folder_is_the_clis(tmp_path, monkeypatch):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text((CONFIGS / "ppo-cartpole.toml").read_text() + "\n")
+    monkeypatch.chdir(tmp_path)
+    trustrl.train(cfg, seed=5, overrides={"total_timesteps": 1024})
+    assert (tmp_path / "runs" / "tiny-s5" / "summary.json").exists()
+    with pytest.raises(ValueError, match="config"):
+        bad = tmp_path / "bad.toml"
+        bad.write_text("algo = [\n")
+        trustrl.train(bad)

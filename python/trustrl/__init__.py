@@ -266,14 +266,8 @@ def train(
         sets = [str(o) for o in overrides]
     if seed is not None:
         sets.append(f"seed={int(seed)}")
-    if out is None:
-        chosen = seed
-        if chosen is None:
-            import tomllib
-
-            chosen = tomllib.loads(text).get("seed", 0)
-        out = pathlib.Path("runs") / f"{path.stem}-s{chosen}"
-    summary = _trustrl.train(text, os.fspath(out), sets, resume, force, progress)
+    run_dir = None if out is None else os.fspath(out)
+    summary = _trustrl.train(text, path.stem, run_dir, sets, resume, force, progress)
     return json.loads(summary)
 
 
@@ -310,7 +304,7 @@ def _vector_entry_point(
 
 
 def _register() -> None:
-    for env_id, limit, _ in _trustrl.registered():
+    for env_id, _limit, _description in _trustrl.registered():
         name = f"trustrl/{env_id}"
         if name not in gym.registry:
             # trustrl applies its own time limit: Gymnasium's TimeLimit would count twice.

@@ -444,22 +444,26 @@ impl PyPolicy {
     }
 }
 
-/// Trains the config `config_toml` (a config file's text) with `overrides` (`key=value`, as
-/// `trustrl train --set`) into the run folder `out`, with the GIL released; `progress`, if given,
-/// is called with `(timesteps, planned_timesteps, episode_return, steps_per_s)` after every
-/// logged unit. Returns summary.json's text.
+/// Trains the config `config_toml` (the text of the config file named `stem`) with `overrides`
+/// (`key=value`, as `trustrl train --set`) into the run folder `out` (default
+/// `runs/<stem>-s<seed>`, as `trustrl train`), with the GIL released; `progress`, if given, is
+/// called with `(timesteps, planned_timesteps, episode_return, steps_per_s)` after every logged
+/// unit. Returns summary.json's text.
 #[pyfunction]
-#[pyo3(signature = (config_toml, out, overrides, resume=false, force=false, progress=None))]
+#[pyo3(signature = (config_toml, stem, out, overrides, resume=false, force=false, progress=None))]
+#[allow(clippy::too_many_arguments)]
 fn train(
     py: Python<'_>,
     config_toml: &str,
-    out: std::path::PathBuf,
+    stem: &str,
+    out: Option<std::path::PathBuf>,
     overrides: Vec<String>,
     resume: bool,
     force: bool,
     progress: Option<PyObject>,
 ) -> PyResult<String> {
     let cfg = trustrl_learn::config::TrainConfig::from_toml(config_toml, &overrides).map_err(value_error)?;
+    let out = out.unwrap_or_else(|| std::path::PathBuf::from(format!("runs/{stem}-s{}", cfg.seed)));
     let opts = trustrl_learn::runner::RunOptions { resume, force, ..Default::default() };
     let mut callback_error: Option<PyErr> = None;
     let outcome = py.allow_threads(|| {
