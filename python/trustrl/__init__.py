@@ -67,7 +67,10 @@ class TrustrlEnv(gym.Env):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, spec: Union[str, dict] = "CartPole-v1", **params: float) -> None:
+    def __init__(self, spec: Union[str, dict] = "CartPole-v1", render_mode: Optional[str] = None, **params: float) -> None:
+        # Accepted because Gymnasium and SB3 pass it (SB3's make_vec_env asks for "rgb_array");
+        # rendering itself is not implemented yet, and render() says so.
+        self.render_mode = render_mode
         self._env = _trustrl.Env(json.dumps(_spec_dict(spec, params)))
         self.observation_space = _space(self._env.observation_space())
         self.action_space = _space(self._env.action_space())
@@ -118,6 +121,9 @@ class TrustrlEnv(gym.Env):
         raw, reward, terminated, truncated, info = self._env.step(self._action(action))
         return self._obs(raw), float(reward), bool(terminated), bool(truncated), info
 
+    def render(self):
+        raise NotImplementedError(f"{self.trustrl_spec}: trustrl does not render yet (issue 16)")
+
     def close(self) -> None:
         self._env.close()
         super().close()
@@ -137,8 +143,15 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
 
     def __init__(
-        self, spec: Union[str, dict], num_envs: int, threads: int = 1, copy: bool = True, **params: float
+        self,
+        spec: Union[str, dict],
+        num_envs: int,
+        threads: int = 1,
+        copy: bool = True,
+        render_mode: Optional[str] = None,
+        **params: float,
     ) -> None:
+        self.render_mode = render_mode  # accepted as by TrustrlEnv; no rendering yet
         self._envs = _trustrl.VecEnv(json.dumps(_spec_dict(spec, params)), int(num_envs), int(threads))
         self.num_envs = int(num_envs)
         self.single_observation_space = _space(self._envs.observation_space())
