@@ -50,6 +50,22 @@ def _space(desc: tuple) -> spaces.Space:
     return spaces.MultiDiscrete(np.asarray(desc[1], dtype=np.int64))
 
 
+def _checked(spec: str, action: Any, shape: tuple, integer: bool) -> np.ndarray:
+    """``action`` as an array of ``shape``: integers (any integer dtype), or floats as float32."""
+    if integer:
+        a = np.asarray(action)
+        if a.shape != tuple(shape) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{spec}: integer actions of shape {tuple(shape)} expected, got {action!r}")
+        return a
+    try:
+        a = np.asarray(action, dtype=np.float32)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{spec}: actions are arrays of floats: {e}") from None
+    if a.shape != tuple(shape):
+        raise ValueError(f"{spec}: actions of shape {tuple(shape)} expected, got {a.shape}")
+    return a
+
+
 def _spec_dict(spec: Union[str, dict], params: dict) -> dict:
     if isinstance(spec, str):
         cfg: dict = {"id": spec}
@@ -93,22 +109,10 @@ class TrustrlEnv(gym.Env):
     def _action(self, action: Any):
         space = self.action_space
         if isinstance(space, spaces.Discrete):
-            a = np.asarray(action)
-            if a.shape != () or not np.issubdtype(a.dtype, np.integer):
-                raise ValueError(f"{self.trustrl_spec}: a discrete action is one integer, got {action!r}")
-            return int(a)
+            return int(_checked(self.trustrl_spec, action, (), integer=True))
         if isinstance(space, spaces.Box):
-            try:
-                a = np.asarray(action, dtype=np.float32)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{self.trustrl_spec}: a box action is an array of floats: {e}") from None
-            if a.shape != space.shape:
-                raise ValueError(f"{self.trustrl_spec}: action shape {a.shape}, the action space's is {space.shape}")
-            return a.reshape(-1).tolist()
-        a = np.asarray(action)
-        if a.shape != space.shape or not np.issubdtype(a.dtype, np.integer):
-            raise ValueError(f"{self.trustrl_spec}: a multi-discrete action is {space.shape} integers, got {action!r}")
-        return a.tolist()
+            return _checked(self.trustrl_spec, action, space.shape, integer=False).reshape(-1).tolist()
+        return _checked(self.trustrl_spec, action, space.shape, integer=True).tolist()
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
@@ -206,17 +210,8 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
         return obs, infos
 
     def step(self, actions):
-        if isinstance(self.single_action_space, spaces.Discrete):
-            a = np.asarray(actions)
-            if a.shape != self._act_shape or not np.issubdtype(a.dtype, np.integer):
-                raise ValueError(f"{self.trustrl_spec}: {self.num_envs} integer actions expected, got shape {a.shape}, dtype {a.dtype}")
-        else:
-            try:
-                a = np.asarray(actions, dtype=np.float32)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{self.trustrl_spec}: box actions are an array of floats: {e}") from None
-            if a.shape != self._act_shape:
-                raise ValueError(f"{self.trustrl_spec}: actions of shape {self._act_shape} expected, got {a.shape}")
+        discrete = isinstance(self.single_action_space, spaces.Discrete)
+        a = _checked(self.trustrl_spec, actions, self._act_shape, integer=discrete)
         a = np.ascontiguousarray(a, dtype=self._act_dtype)
         self._envs.step_into(a.ctypes.data, a.nbytes, self._out)
         return self._results()
