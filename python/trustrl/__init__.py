@@ -199,13 +199,7 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be an int >= 0 (copy i gets seed + i), got {seed!r}")
-        obs, _, costs, _, _, _, catastrophe, success = self._envs.reset(None if seed is None else int(seed))
-        self._obs[...] = np.frombuffer(obs, dtype=np.float32).reshape(self._obs.shape)
-        self._rewards[:] = 0.0
-        self._costs[:] = np.frombuffer(costs, dtype=np.float64)
-        self._flags[:2] = False
-        self._flags[2] = np.frombuffer(catastrophe, dtype=np.bool_)
-        self._flags[3] = np.frombuffer(success, dtype=np.bool_)
+        self._envs.reset_into(None if seed is None else int(seed), self._out)
         obs, _, _, _, infos = self._results()
         return obs, infos
 

@@ -212,9 +212,9 @@ impl PyEnv {
 }
 
 /// `num_envs` copies of one spec stepped as a batch (`_trustrl.VecEnv(spec_json, num_envs,
-/// threads)`), with Gymnasium 1.x's NEXT_STEP autoreset (see `trustrl_env::vector`). Buffers come
-/// back as bytes (float32 observations, float64 rewards and costs, one byte per flag); the GIL is
-/// released while the copies step.
+/// threads)`), with Gymnasium 1.x's NEXT_STEP autoreset (see `trustrl_env::vector`). `reset_into`
+/// and `step_into` write the results into the Python wrapper's NumPy buffers ([`write_out`]); the
+/// GIL is released while the copies reset or step.
 #[pyclass(name = "VecEnv", module = "trustrl._trustrl")]
 struct PyVecEnv {
     /// `None` once closed; the mutex only makes the class `Sync` (see [`PyEnv::env`]).
@@ -277,35 +277,27 @@ impl PyVecEnv {
     }
 }
 
-fn flags(v: &[bool]) -> Vec<u8> {
-    v.iter().map(|&b| b as u8).collect()
-}
-
-/// `(obs, rewards, costs, terminated, truncated, autoreset, catastrophe, success)` as bytes.
-type VecStep<'py> = (
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-);
-
-fn vec_out<'py>(py: Python<'py>, v: &VecEnv) -> VecStep<'py> {
-    let f64s = |x: &[f64]| PyBytes::new(py, &x.iter().flat_map(|r| r.to_ne_bytes()).collect::<Vec<u8>>());
-    let infos = v.infos();
-    (
-        PyBytes::new(py, bytemuck_f32(v.obs())),
-        f64s(v.rewards()),
-        f64s(v.costs()),
-        PyBytes::new(py, &flags(v.terminated())),
-        PyBytes::new(py, &flags(v.truncated())),
-        PyBytes::new(py, &flags(v.autoreset())),
-        PyBytes::new(py, &infos.iter().map(|i| i.catastrophe as u8).collect::<Vec<u8>>()),
-        PyBytes::new(py, &infos.iter().map(|i| i.success as u8).collect::<Vec<u8>>()),
-    )
+/// Copies the vector environment's buffers to the caller's arrays at the addresses in `out`:
+/// observations (float32), rewards and costs (float64), then terminated, truncated, catastrophe
+/// and success (one byte each per copy).
+///
+/// # Safety
+/// Every address is a live, writable, aligned, C-contiguous array of exactly that size for the
+/// whole call (`trustrl.TrustrlVectorEnv` owns them; the method taking them is private).
+unsafe fn write_out(envs: &VecEnv, out: &[usize; 7]) {
+    let n = envs.num_envs();
+    let obs = envs.obs();
+    std::ptr::copy_nonoverlapping(obs.as_ptr(), out[0] as *mut f32, obs.len());
+    std::ptr::copy_nonoverlapping(envs.rewards().as_ptr(), out[1] as *mut f64, n);
+    std::ptr::copy_nonoverlapping(envs.costs().as_ptr(), out[2] as *mut f64, n);
+    let bytes = |p: usize| std::slice::from_raw_parts_mut(p as *mut u8, n);
+    let (term, trunc, cat, succ) = (bytes(out[3]), bytes(out[4]), bytes(out[5]), bytes(out[6]));
+    for i in 0..n {
+        term[i] = envs.terminated()[i] as u8;
+        trunc[i] = envs.truncated()[i] as u8;
+        cat[i] = envs.infos()[i].catastrophe as u8;
+        succ[i] = envs.infos()[i].success as u8;
+    }
 }
 
 #[pymethods]
@@ -342,49 +334,26 @@ impl PyVecEnv {
         describe(py, self.envs()?.action_space())
     }
 
-    /// Resets every copy (copy `i` seeded `seed + i`); the step buffers as bytes.
-    #[pyo3(signature = (seed=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<VecStep<'py>> {
+    /// Resets every copy (copy `i` seeded `seed + i`) and writes the buffers to `out` (see
+    /// [`write_out`] for the layout and the caller's contract), the GIL released while resetting.
+    fn reset_into(&mut self, py: Python<'_>, seed: Option<u64>, out: [usize; 7]) -> PyResult<()> {
         let envs = self.envs()?;
         py.allow_threads(|| envs.reset(seed)).map_err(value_error)?;
-        Ok(vec_out(py, envs))
+        // SAFETY: the caller's contract of `write_out`.
+        unsafe { write_out(envs, &out) };
+        Ok(())
     }
 
-    /// One step of every copy from `actions`: the bytes of `num_envs` int64 indices (discrete) or
-    /// `num_envs × act_dim` float32 values (box), copy-major.
-    fn step<'py>(&mut self, py: Python<'py>, actions: &[u8]) -> PyResult<VecStep<'py>> {
-        self.step_only(py, actions)?;
-        Ok(vec_out(py, self.envs()?))
-    }
-
-    /// The fast path of the Python wrapper, which owns preallocated NumPy buffers: one step from
-    /// the `act_len` bytes at address `act` (int64 per copy, or float32 rows), writing
-    /// observations (float32), rewards and costs (float64), and terminated, truncated,
-    /// catastrophe and success (one byte each per copy) to the addresses in `out`, the GIL
-    /// released while the copies step. Contract (kept by `trustrl.TrustrlVectorEnv`, never exposed): every address is a
-    /// live, writable, aligned, C-contiguous array of exactly that size for the whole call.
+    /// One step from the `act_len` bytes at address `act` (an int64 per copy, or float32 rows,
+    /// copy-major), checked against the action space, the GIL released while the copies step;
+    /// then the buffers to `out` as [`write_out`]. Contract: `act` addresses `act_len` readable
+    /// bytes, and `write_out`'s.
     fn step_into(&mut self, py: Python<'_>, act: usize, act_len: usize, out: [usize; 7]) -> PyResult<()> {
-        // SAFETY: the caller's contract above: `act` addresses `act_len` readable bytes.
+        // SAFETY: the caller's contract above.
         let actions = unsafe { std::slice::from_raw_parts(act as *const u8, act_len) };
         self.step_only(py, actions)?;
-        let envs = self.envs()?;
-        let n = envs.num_envs();
-        // The copies take microseconds: the GIL is released for the step above only.
-        // SAFETY: the caller's contract: each address holds the array of the size written here.
-        unsafe {
-            let obs = envs.obs();
-            std::ptr::copy_nonoverlapping(obs.as_ptr(), out[0] as *mut f32, obs.len());
-            std::ptr::copy_nonoverlapping(envs.rewards().as_ptr(), out[1] as *mut f64, n);
-            std::ptr::copy_nonoverlapping(envs.costs().as_ptr(), out[2] as *mut f64, n);
-            let bytes = |p: usize| std::slice::from_raw_parts_mut(p as *mut u8, n);
-            let (term, trunc, cat, succ) = (bytes(out[3]), bytes(out[4]), bytes(out[5]), bytes(out[6]));
-            for i in 0..n {
-                term[i] = envs.terminated()[i] as u8;
-                trunc[i] = envs.truncated()[i] as u8;
-                cat[i] = envs.infos()[i].catastrophe as u8;
-                succ[i] = envs.infos()[i].success as u8;
-            }
-        }
+        // SAFETY: the caller's contract of `write_out`.
+        unsafe { write_out(self.envs()?, &out) };
         Ok(())
     }
 
