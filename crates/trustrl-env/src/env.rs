@@ -53,8 +53,9 @@ pub struct Info {
 }
 
 /// Largest continuous action dimension an [`Intervention`] records in full (actions are kept
-/// inline so that [`Info`] stays `Copy` and allocation-free).
-pub const MAX_RECORDED_DIM: usize = 16;
+/// inline so that [`Info`] stays `Copy` and allocation-free). 8 covers a 7-joint arm; every step
+/// moves an `Info`, and at 16 its size made CartPole's vector step 25 % slower (issue 16).
+pub const MAX_RECORDED_DIM: usize = 8;
 
 /// An action as a safety layer records it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

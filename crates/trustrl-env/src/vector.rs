@@ -93,20 +93,81 @@ impl Out {
             obs_masks: vec![None; n],
         }
     }
-    /// Copies this chunk's outputs into `dst` at copy offset `at`.
-    fn copy_into(&self, dst: &mut Out, at: usize, obs_dim: usize) {
-        let n = self.rewards.len();
-        let (o, od) = (at * obs_dim, n * obs_dim);
-        dst.obs[o..o + od].copy_from_slice(&self.obs);
-        dst.final_obs[o..o + od].copy_from_slice(&self.final_obs);
-        dst.has_final[at..at + n].copy_from_slice(&self.has_final);
-        dst.autoreset[at..at + n].copy_from_slice(&self.autoreset);
-        dst.rewards[at..at + n].copy_from_slice(&self.rewards);
-        dst.costs[at..at + n].copy_from_slice(&self.costs);
-        dst.terminated[at..at + n].copy_from_slice(&self.terminated);
-        dst.truncated[at..at + n].copy_from_slice(&self.truncated);
-        dst.infos[at..at + n].copy_from_slice(&self.infos);
-        dst.obs_masks[at..at + n].copy_from_slice(&self.obs_masks);
+    /// Raw pointers to every buffer, from which each stepping thread takes the view of its rows.
+    fn raw(&mut self, obs_dim: usize) -> RawOut {
+        RawOut {
+            obs: self.obs.as_mut_ptr(),
+            final_obs: self.final_obs.as_mut_ptr(),
+            has_final: self.has_final.as_mut_ptr(),
+            autoreset: self.autoreset.as_mut_ptr(),
+            rewards: self.rewards.as_mut_ptr(),
+            costs: self.costs.as_mut_ptr(),
+            terminated: self.terminated.as_mut_ptr(),
+            truncated: self.truncated.as_mut_ptr(),
+            infos: self.infos.as_mut_ptr(),
+            obs_masks: self.obs_masks.as_mut_ptr(),
+            obs_dim,
+        }
+    }
+}
+
+/// One chunk's rows of the vector's [`Out`]: each thread writes its copies' results in place, so
+/// nothing is gathered after a step (the copies' `Info`s are large; copying them cost more than
+/// stepping CartPole).
+struct OutView<'a> {
+    obs: &'a mut [f32],
+    final_obs: &'a mut [f32],
+    has_final: &'a mut [bool],
+    autoreset: &'a mut [bool],
+    rewards: &'a mut [f64],
+    costs: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    infos: &'a mut [Info],
+    obs_masks: &'a mut [Option<u64>],
+}
+
+/// The buffers of the vector's [`Out`] as raw pointers, handed to the stepping threads for one call.
+#[derive(Clone, Copy)]
+struct RawOut {
+    obs: *mut f32,
+    final_obs: *mut f32,
+    has_final: *mut bool,
+    autoreset: *mut bool,
+    rewards: *mut f64,
+    costs: *mut f64,
+    terminated: *mut bool,
+    truncated: *mut bool,
+    infos: *mut Info,
+    obs_masks: *mut Option<u64>,
+    obs_dim: usize,
+}
+
+// SAFETY: a `RawOut` is only dereferenced through `RawOut::view` on disjoint row ranges, while
+// `VecEnv::run` keeps the `Out` alive, unmoved and untouched until every thread is done (`WaitGuard`).
+unsafe impl Send for RawOut {}
+
+impl RawOut {
+    /// Rows `at..at + n`.
+    ///
+    /// # Safety
+    /// The rows are within the `Out` this was taken from, no other live view overlaps them, and the
+    /// `Out` outlives `'a` without being moved or accessed otherwise.
+    unsafe fn view<'a>(&self, at: usize, n: usize) -> OutView<'a> {
+        use std::slice::from_raw_parts_mut as rows;
+        let d = self.obs_dim;
+        OutView {
+            obs: rows(self.obs.add(at * d), n * d),
+            final_obs: rows(self.final_obs.add(at * d), n * d),
+            has_final: rows(self.has_final.add(at), n),
+            autoreset: rows(self.autoreset.add(at), n),
+            rewards: rows(self.rewards.add(at), n),
+            costs: rows(self.costs.add(at), n),
+            terminated: rows(self.terminated.add(at), n),
+            truncated: rows(self.truncated.add(at), n),
+            infos: rows(self.infos.add(at), n),
+            obs_masks: rows(self.obs_masks.add(at), n),
+        }
     }
 }
 
@@ -328,7 +389,7 @@ fn policy_seed(env_seed: u64) -> u64 {
 impl<E: DynEnv> Chunk<E> {
     /// Resets or steps copy `j`, writing its outputs into row `j` of `out`.
     #[inline]
-    fn step_one(&mut self, j: usize, act: Act<'_>, mode: Autoreset, out: &mut Out) -> Result<()> {
+    fn step_one(&mut self, j: usize, act: Act<'_>, mode: Autoreset, out: &mut OutView<'_>) -> Result<()> {
         let d = self.obs_dim;
         let idx = self.offset + j;
         let wrap = |e: EnvError| EnvError::InVector { index: idx, error: Box::new(e) };
@@ -394,7 +455,7 @@ impl<E: DynEnv> Chunk<E> {
         cont: &[f32],
         act_dim: usize,
         mode: Autoreset,
-        out: &mut Out,
+        out: &mut OutView<'_>,
     ) -> Result<()> {
         for j in 0..self.envs.len() {
             let act = match cmd {
@@ -414,7 +475,7 @@ impl<E: DynEnv> Chunk<E> {
         &mut self,
         policy: &dyn VecPolicy,
         mode: Autoreset,
-        out: &mut Out,
+        out: &mut OutView<'_>,
         mut b: Block<'_>,
         x: &mut Extras,
     ) -> Result<()> {
@@ -509,7 +570,8 @@ struct Padded<T>(T);
 /// What a worker owns, behind a mutex that only its worker and the vector take, in turn.
 struct WorkerState<E> {
     chunk: Chunk<E>,
-    out: Out,
+    /// The vector's output buffers, for the current command (this worker writes its rows).
+    out: Option<RawOut>,
     cmd: Cmd,
     disc: Vec<usize>,
     cont: Vec<f32>,
@@ -546,7 +608,6 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
         let st = &mut *st;
         st.chunk.needs_reset = st.chunk.needs_reset.clone();
         st.chunk.policy_rngs = st.chunk.policy_rngs.clone();
-        st.out = st.out.clone();
         st.disc = st.disc.clone();
         st.cont = st.cont.clone();
     }
@@ -576,21 +637,29 @@ fn worker_loop<E: DynEnv>(shared: Arc<Shared<E>>, act_dim: usize, mode: Autorese
         if let Ok(mut guard) = shared.state.lock() {
             let st = &mut *guard;
             // A panic (e.g. in a user's policy) must not leave the vector waiting forever.
-            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match st.cmd {
-                Cmd::Rollout => match (&st.policy, st.raw) {
-                    (Some(p), Some(raw)) => {
-                        // SAFETY: this worker's block is disjoint from every other thread's, and the
-                        // caller waits for us before touching the rollout again (see `RawRollout`).
-                        let block = unsafe { raw.block(st.chunk.offset, st.chunk.envs.len()) };
-                        // SAFETY: see `PolicyPtr`.
-                        st.chunk.rollout(unsafe { &*p.0 }, mode, &mut st.out, block, &mut st.extras)
-                    }
-                    _ => Err(EnvError::InvalidConfig("rollout without a policy or buffer".into())),
-                },
-                cmd => st.chunk.run(cmd, &st.disc, &st.cont, act_dim, mode, &mut st.out),
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                let Some(raw_out) = st.out else {
+                    return Err(EnvError::InvalidConfig("a command without output buffers".into()));
+                };
+                // SAFETY: this worker's rows are disjoint from every other thread's, and the vector
+                // waits for us before touching its buffers again (see `RawOut`).
+                let mut out = unsafe { raw_out.view(st.chunk.offset, st.chunk.envs.len()) };
+                match st.cmd {
+                    Cmd::Rollout => match (&st.policy, st.raw) {
+                        (Some(p), Some(raw)) => {
+                            // SAFETY: as for `out`, for this worker's block of the rollout (`RawRollout`).
+                            let block = unsafe { raw.block(st.chunk.offset, st.chunk.envs.len()) };
+                            // SAFETY: see `PolicyPtr`.
+                            st.chunk.rollout(unsafe { &*p.0 }, mode, &mut out, block, &mut st.extras)
+                        }
+                        _ => Err(EnvError::InvalidConfig("rollout without a policy or buffer".into())),
+                    },
+                    cmd => st.chunk.run(cmd, &st.disc, &st.cont, act_dim, mode, &mut out),
+                }
             }));
             st.policy = None;
             st.raw = None;
+            st.out = None;
             st.result = r.unwrap_or_else(|_| Err(EnvError::InvalidConfig("a vector env worker panicked".into())));
         }
         shared.done.0.store(seen, Ordering::Release);
@@ -629,8 +698,8 @@ impl<E> Drop for WaitGuard<'_, E> {
 pub struct VecEnv<E: DynEnv + 'static = Box<dyn DynEnv>> {
     local: Chunk<E>,
     workers: Vec<Worker<E>>,
+    /// Every copy's results of the last call, written in place by the thread that stepped it.
     out: Out,
-    local_out: Out,
     local_extras: Extras,
     n: usize,
     obs_dim: usize,
@@ -703,7 +772,7 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 let shared = Arc::new(Shared {
                     state: Mutex::new(WorkerState {
                         chunk,
-                        out: Out::new(size, obs_dim),
+                        out: None,
                         cmd: Cmd::StepRandom,
                         disc: vec![0; size],
                         cont: vec![0.0; size * act_dim],
@@ -726,12 +795,10 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 Ok(Worker { shared, handle: Some(handle) })
             })
             .collect::<Result<Vec<_>>>()?;
-        let local_out = Out::new(local.envs.len(), obs_dim);
         Ok(VecEnv {
             local,
             workers,
             out: Out::new(n, obs_dim),
-            local_out,
             local_extras: Extras::default(),
             n,
             obs_dim,
@@ -761,12 +828,14 @@ impl<E: DynEnv + 'static> VecEnv<E> {
             None => (None, None),
         };
         self.epoch += 1;
+        let raw_out = self.out.raw(self.obs_dim);
         for w in &self.workers {
             {
                 let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
                 let st = &mut *st;
                 let (a, b) = (st.chunk.offset, st.chunk.offset + st.chunk.envs.len());
                 st.cmd = cmd;
+                st.out = Some(raw_out);
                 match cmd {
                     Cmd::StepDiscrete => st.disc.copy_from_slice(&disc[a..b]),
                     Cmd::StepContinuous => st.cont.copy_from_slice(&cont[a * self.act_dim..b * self.act_dim]),
@@ -793,11 +862,14 @@ impl<E: DynEnv + 'static> VecEnv<E> {
         let guard = WaitGuard { workers: &self.workers, epoch: self.epoch };
         let nl = self.local.envs.len();
         let mode = self.config.autoreset;
+        // SAFETY: the local rows (copies 0..nl) are disjoint from the workers' rows, and `self.out`
+        // is not touched otherwise before `guard` has waited for every worker.
+        let mut local_out = unsafe { raw_out.view(0, nl) };
         let mut result = match (policy, raw) {
             (Some(p), Some(raw)) => {
                 // SAFETY: the local block (copies 0..nl) is disjoint from the workers' blocks.
                 let block = unsafe { raw.block(0, nl) };
-                self.local.rollout(p, mode, &mut self.local_out, block, &mut self.local_extras)
+                self.local.rollout(p, mode, &mut local_out, block, &mut self.local_extras)
             }
             _ => self.local.run(
                 cmd,
@@ -805,16 +877,14 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 &cont[..cont.len().min(nl * self.act_dim)],
                 self.act_dim,
                 mode,
-                &mut self.local_out,
+                &mut local_out,
             ),
         };
         guard.wait();
         drop(guard);
-        self.local_out.copy_into(&mut self.out, 0, self.obs_dim);
         for w in &self.workers {
             let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
             let st = &mut *st;
-            st.out.copy_into(&mut self.out, st.chunk.offset, self.obs_dim);
             if result.is_ok() {
                 result = std::mem::replace(&mut st.result, Ok(()));
             }
@@ -982,25 +1052,19 @@ impl<E: DynEnv + 'static> VecEnv<E> {
                 self.n * d
             )));
         }
-        let load = |c: &mut Chunk<E>, out: &mut Out| -> Result<()> {
+        let load = |c: &mut Chunk<E>| -> Result<()> {
             let r = c.offset..c.offset + c.envs.len();
             for (i, (e, snap)) in c.envs.iter_mut().zip(&s.envs[r.clone()]).enumerate() {
                 e.restore(snap).map_err(|e| EnvError::InVector { index: r.start + i, error: Box::new(e) })?;
             }
             c.needs_reset.copy_from_slice(&s.needs_reset[r.clone()]);
             c.policy_rngs.clone_from_slice(&s.policy_rngs[r.clone()]);
-            out.obs.copy_from_slice(&s.obs[r.start * d..r.end * d]);
-            match s.obs_masks.get(r.clone()) {
-                Some(m) => out.obs_masks.copy_from_slice(m),
-                None => out.obs_masks.fill(None),
-            }
             Ok(())
         };
-        load(&mut self.local, &mut self.local_out)?;
+        load(&mut self.local)?;
         for w in &self.workers {
             let mut st = w.shared.state.lock().map_err(|_| poisoned())?;
-            let st = &mut *st;
-            load(&mut st.chunk, &mut st.out)?;
+            load(&mut st.chunk)?;
         }
         self.out.obs.copy_from_slice(&s.obs);
         match s.obs_masks.len() == self.n {
