@@ -30,7 +30,20 @@ from gymnasium import spaces
 from . import _trustrl
 
 __version__: str = _trustrl.__version__
-__all__ = ["Policy", "TrustrlEnv", "TrustrlVectorEnv", "load_policy", "make", "make_vec", "registered", "train"]
+__all__ = [
+    "Policy",
+    "SafetyGymnasiumEnv",
+    "TrustrlEnv",
+    "TrustrlVectorEnv",
+    "load_policy",
+    "make",
+    "make_safe",
+    "make_vec",
+    "registered",
+    "report",
+    "study",
+    "train",
+]
 
 
 def registered() -> list[str]:
@@ -79,15 +92,27 @@ def _spec_dict(spec: Union[str, dict], params: dict) -> dict:
 
 
 class TrustrlEnv(gym.Env):
-    """A trustrl environment behind Gymnasium's ``Env`` contract (see the module docs)."""
+    """A trustrl environment behind Gymnasium's ``Env`` contract (see the module docs).
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    Physical parameters are attributes, as on Gymnasium's environments: ``env.unwrapped.length``
+    reads the pole's half-length, ``env.unwrapped.length = 0.7`` changes it (range-checked;
+    ``ValueError`` outside the range). ``params`` is a dict of all of them, ``param_specs`` their
+    ranges and meanings, ``state`` the physical state. With ``render_mode="rgb_array"``, ``render()``
+    returns an RGB frame (height × width × 3, uint8) for the classic-control environments, drawn
+    with Gymnasium's geometry and colours (not anti-aliased, so not pixel-identical)."""
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, spec: Union[str, dict] = "CartPole-v1", render_mode: Optional[str] = None, **params: float) -> None:
-        # Accepted because Gymnasium and SB3 pass it (SB3's make_vec_env asks for "rgb_array");
-        # rendering itself is not implemented yet, and render() says so.
+        env = _trustrl.Env(json.dumps(_spec_dict(spec, params)))
+        object.__setattr__(self, "_env", env)
+        object.__setattr__(self, "_param_names", frozenset(p[0] for p in env.params()))
+        # Every environment accepts "rgb_array" because Gymnasium and SB3 pass it (SB3's
+        # make_vec_env does); only the classic-control ones draw (render() says so for others).
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"{env.spec}: render_mode is None or 'rgb_array', got {render_mode!r}")
+        self.metadata = {**self.metadata, "render_modes": ["rgb_array"] if env.renders else []}
         self.render_mode = render_mode
-        self._env = _trustrl.Env(json.dumps(_spec_dict(spec, params)))
         self.observation_space = _space(self._env.observation_space())
         self.action_space = _space(self._env.action_space())
         self._obs_shape = self.observation_space.shape or ()
@@ -97,6 +122,39 @@ class TrustrlEnv(gym.Env):
     def trustrl_spec(self) -> str:
         """The spec as trustrl prints it, e.g. ``Pendulum-v1 {action_delay}``."""
         return self._env.spec
+
+    @property
+    def params(self) -> dict[str, float]:
+        """Every physical parameter by name, with its current value."""
+        return {p[0]: p[1] for p in self._env.params()}
+
+    @property
+    def param_specs(self) -> dict[str, dict[str, Any]]:
+        """Every physical parameter's range and meaning: ``{name: {"min", "max", "doc"}}``."""
+        return {p[0]: {"min": p[2], "max": p[3], "doc": p[4]} for p in self._env.params()}
+
+    def set_params(self, **values: float) -> None:
+        """Sets physical parameters by name (each range-checked), e.g. ``set_params(length=0.7)``."""
+        for name, value in values.items():
+            self._env.set_param(name, float(value))
+
+    @property
+    def state(self) -> np.ndarray:
+        """The physical state (Gymnasium's ``env.unwrapped.state``), float64."""
+        return np.asarray(self._env.state(), dtype=np.float64)
+
+    def __getattr__(self, name: str) -> Any:
+        # Only reached when normal lookup fails: physical parameters read like attributes.
+        names = self.__dict__.get("_param_names", frozenset())
+        if name in names:
+            return self.params[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in self.__dict__.get("_param_names", frozenset()):
+            self._env.set_param(name, float(value))
+        else:
+            object.__setattr__(self, name, value)
 
     def _obs(self, raw: bytes):
         obs = np.frombuffer(raw, dtype=np.float32)
@@ -125,8 +183,18 @@ class TrustrlEnv(gym.Env):
         raw, reward, terminated, truncated, info = self._env.step(self._action(action))
         return self._obs(raw), float(reward), bool(terminated), bool(truncated), info
 
-    def render(self):
-        raise NotImplementedError(f"{self.trustrl_spec}: trustrl does not render yet (issue 16)")
+    def render(self) -> Optional[np.ndarray]:
+        if self.render_mode is None:
+            gym.logger.warn(f"{self.trustrl_spec}: render() without a render_mode; make it with render_mode='rgb_array'")
+            return None
+        frame = self._env.render()
+        if frame is None:
+            raise NotImplementedError(
+                f"{self.trustrl_spec}: only the classic-control environments render "
+                f"(CartPole, Pendulum, MountainCar, MountainCarContinuous, Acrobot)"
+            )
+        h, w, raw = frame
+        return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3).copy()
 
     def close(self) -> None:
         self._env.close()
@@ -226,6 +294,35 @@ def make(spec: Union[str, dict], **params: float) -> TrustrlEnv:
     return TrustrlEnv(spec, **params)
 
 
+class SafetyGymnasiumEnv:
+    """Safety-Gymnasium's interface over a trustrl environment or vector environment, for
+    libraries written against it (OmniSafe and others): ``step`` returns the 6-tuple
+    ``(obs, reward, cost, terminated, truncated, info)``, the cost taken out of ``info`` (a float,
+    or an array for a vector environment); everything else is the wrapped environment's."""
+
+    def __init__(self, env: Union[TrustrlEnv, TrustrlVectorEnv]) -> None:
+        self.env = env
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.env, name)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, info["cost"], terminated, truncated, info
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def make_safe(spec: Union[str, dict], num_envs: Optional[int] = None, **params: float) -> SafetyGymnasiumEnv:
+    """``make(spec)`` (or ``make_vec(spec, num_envs)``) behind Safety-Gymnasium's 6-tuple step."""
+    env = make(spec, **params) if num_envs is None else make_vec(spec, num_envs, **params)
+    return SafetyGymnasiumEnv(env)
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -262,15 +359,79 @@ def train(
         text = path.read_text()
     except OSError as e:
         raise ValueError(f"cannot read {path}: {e}") from None
+    return _train_toml(text, path.stem, seed=seed, out=out, overrides=overrides, resume=resume, force=force,
+                       progress=progress)
+
+
+def _overrides(overrides: Union[Mapping[str, Any], Iterable[str]]) -> list[str]:
     if isinstance(overrides, Mapping):
-        sets = [f"{k}={_toml_value(v)}" for k, v in overrides.items()]
-    else:
-        sets = [str(o) for o in overrides]
+        return [f"{k}={_toml_value(v)}" for k, v in overrides.items()]
+    return [str(o) for o in overrides]
+
+
+def _train_toml(text: str, stem: str, *, seed, out, overrides, resume, force, progress) -> dict:
+    """``train`` of a config's text (the sweep ships the text to its trials, not a path)."""
+    sets = _overrides(overrides)
     if seed is not None:
         sets.append(f"seed={int(seed)}")
     run_dir = None if out is None else os.fspath(out)
-    summary = _trustrl.train(text, path.stem, run_dir, sets, resume, force, progress)
-    return json.loads(summary)
+    return json.loads(_trustrl.train(text, stem, run_dir, sets, resume, force, progress))
+
+
+def study(
+    configs: Union[str, os.PathLike, Iterable[Union[str, os.PathLike]]],
+    *,
+    out: Union[str, os.PathLike],
+    seeds: int = 5,
+    jobs: int = 2,
+    cost_limit: float = 25.0,
+    overrides: Union[Mapping[str, Any], Iterable[str]] = (),
+    episodes: Optional[int] = None,
+    reuse: bool = False,
+    force: bool = False,
+    bootstrap_reps: Optional[int] = None,
+    bootstrap_seed: int = 0,
+) -> dict:
+    """``trustrl study`` from Python: trains every config on seeds ``0..seeds`` (``jobs`` runs at a
+    time, each in a thread with the GIL released) into ``out/<config name>-s<seed>``, then writes
+    the same report: ``study.md`` (means, interquartile means with 95 % bootstrap intervals,
+    probabilities of improvement against the first config), ``study.json`` and the plots. Returns
+    ``study.json`` as a dict, with ``table`` (study.md's text) added. ``reuse`` keeps run folders
+    that already hold a ``summary.json``; ``force`` replaces earlier runs."""
+    import concurrent.futures
+
+    paths = [pathlib.Path(configs)] if isinstance(configs, (str, os.PathLike)) else [pathlib.Path(c) for c in configs]
+    if not paths or seeds < 1 or jobs < 1:
+        raise ValueError("a study needs at least one config, seeds >= 1 and jobs >= 1")
+    out = pathlib.Path(out)
+    grid = [(p, p.stem, s, out / f"{p.stem}-s{s}") for p in paths for s in range(seeds)]
+    todo = [g for g in grid if not (reuse and (g[3] / "summary.json").exists())]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(train, p, seed=s, out=d, overrides=overrides, force=force) for p, _, s, d in todo]
+        errors = [f"{g[1]} seed {g[2]}: {f.exception()}" for g, f in zip(todo, futures) if f.exception() is not None]
+    if errors:
+        raise RuntimeError(f"{len(errors)} run(s) failed: " + "; ".join(errors))
+    return report(((name, s, d) for _, name, s, d in grid), out=out, cost_limit=cost_limit, episodes=episodes,
+                  bootstrap_reps=bootstrap_reps, bootstrap_seed=bootstrap_seed)
+
+
+def report(
+    runs: Iterable[tuple[str, int, Union[str, os.PathLike]]],
+    *,
+    out: Union[str, os.PathLike],
+    cost_limit: float = 25.0,
+    episodes: Optional[int] = None,
+    bootstrap_reps: Optional[int] = None,
+    bootstrap_seed: int = 0,
+) -> dict:
+    """The study report (``study.md``, ``study.json``, plots) of finished runs given as
+    ``(config name, seed, run folder)``, written into ``out``; what ``study`` and the Ray sweep end
+    with. Returns ``study.json`` as a dict with ``table`` added."""
+    runs = [(str(n), int(s), os.fspath(d)) for n, s, d in runs]
+    table = _trustrl.study_report(runs, os.fspath(out), float(cost_limit), episodes, bootstrap_reps, int(bootstrap_seed))
+    result = json.loads((pathlib.Path(out) / "study.json").read_text())
+    result["table"] = table
+    return result
 
 
 class Policy:

@@ -34,7 +34,7 @@
 //! - [`vector::VecEnv`]: N copies stepped as a batch into contiguous buffers, with an explicit
 //!   autoreset mode and optional worker threads.
 //! - [`check_env`]: checks a user's environment against the contract; [`parity`] replays Gymnasium's
-//!   recorded episodes.
+//!   recorded episodes; [`render::classic`] draws the classic-control environments as RGB frames.
 //!
 //! Data flows one way: spec → environment → wrappers → (shield / overseer) → (collector / learner,
 //! in the learning crates).
@@ -71,6 +71,7 @@ pub mod offline;
 pub mod params;
 pub mod parity;
 mod registry;
+pub mod render;
 pub mod robotics;
 pub mod safety;
 pub mod shield;

@@ -36,6 +36,8 @@ struct PyEnv {
     continuous: Vec<f32>,
     discrete: Vec<usize>,
     spec: String,
+    /// The registered id under the wrappers (what [`trustrl_env::render::classic`] draws).
+    id: String,
     max_episode_steps: Option<u32>,
 }
 
@@ -98,7 +100,7 @@ impl PyEnv {
     #[new]
     fn new(spec_json: &str) -> PyResult<Self> {
         let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
-        let spec = config.to_string();
+        let (spec, id) = (config.to_string(), config.id.clone());
         let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
         let env = maker.make().map_err(value_error)?;
         let obs = vec![0.0; env.observation_space().flat_dim()];
@@ -114,6 +116,7 @@ impl PyEnv {
             continuous: Vec::new(),
             discrete: Vec::new(),
             spec,
+            id,
             max_episode_steps: maker.max_episode_steps(),
             env: Some(Mutex::new(env)),
         })
@@ -202,6 +205,41 @@ impl PyEnv {
             t.truncated,
             info_dict(py, t.cost, &t.info)?,
         ))
+    }
+
+    /// The physical parameters: `(name, value, min, max, doc)` each.
+    fn params(&mut self) -> PyResult<Vec<(String, f64, f64, f64, String)>> {
+        let env = self.env()?;
+        env.param_specs()
+            .iter()
+            .map(|p| Ok((p.name.to_string(), env.param(p.name).map_err(value_error)?, p.min, p.max, p.doc.to_string())))
+            .collect()
+    }
+
+    /// Sets a physical parameter (range-checked; `ValueError` names the range or the known names).
+    fn set_param(&mut self, name: &str, value: f64) -> PyResult<()> {
+        let spec = self.spec.clone();
+        self.env()?.set_param(name, value).map_err(|e| value_error(format!("{spec}: {e}")))
+    }
+
+    /// The full physical state (Gymnasium's `env.unwrapped.state`).
+    fn state(&mut self) -> PyResult<Vec<f64>> {
+        Ok(self.env()?.state())
+    }
+
+    /// `(height, width, rgb_bytes)` of the current state, for the classic-control environments
+    /// (see `trustrl_env::render`); `None` for the others.
+    fn render<'py>(&mut self, py: Python<'py>) -> PyResult<Option<(usize, usize, Bound<'py, PyBytes>)>> {
+        let id = self.id.clone();
+        let env = self.env()?;
+        let frame = trustrl_env::render::classic(&id, &env.state(), |name| env.param(name).ok());
+        Ok(frame.map(|f| (f.height, f.width, PyBytes::new(py, &f.rgb))))
+    }
+
+    /// Whether [`PyEnv::render`] draws this environment.
+    #[getter]
+    fn renders(&self) -> bool {
+        trustrl_env::render::CLASSIC.contains(&self.id.as_str())
     }
 
     /// Frees the environment; any later call raises `RuntimeError`.
@@ -459,6 +497,45 @@ fn train(
     }
 }
 
+/// Writes the study report of finished runs `(config name, seed, run folder)` into `out`, as
+/// `trustrl study` does after training (`trustrl_report::write_study`: study.md, study.json, the
+/// plots); returns study.md's text. `bootstrap_reps=None` takes the CLI's default.
+#[pyfunction]
+#[pyo3(signature = (runs, out, cost_limit=25.0, episodes=None, bootstrap_reps=None, bootstrap_seed=0))]
+fn study_report(
+    py: Python<'_>,
+    runs: Vec<(String, u64, std::path::PathBuf)>,
+    out: std::path::PathBuf,
+    cost_limit: f64,
+    episodes: Option<usize>,
+    bootstrap_reps: Option<usize>,
+    bootstrap_seed: u64,
+) -> PyResult<String> {
+    if runs.is_empty() {
+        return Err(value_error("a study needs at least one run"));
+    }
+    if episodes == Some(0) {
+        return Err(value_error("episodes must be at least 1"));
+    }
+    let reps = bootstrap_reps.unwrap_or(trustrl_learn::stats::DEFAULT_REPS);
+    let bootstrap =
+        trustrl_learn::stats::Bootstrap::new(reps, 0.95).map_err(|e| value_error(format!("bootstrap_reps: {e}")))?;
+    let runs: Vec<trustrl_report::StudyRun> =
+        runs.into_iter().map(|(name, seed, dir)| trustrl_report::StudyRun { name, seed, dir }).collect();
+    py.allow_threads(|| {
+        let results = trustrl_report::analyze_runs(&runs, cost_limit, episodes)?;
+        let dirs: Vec<_> = runs.iter().map(|r| r.dir.clone()).collect();
+        trustrl_report::write_study(&results, &dirs, &out, cost_limit, episodes, &bootstrap, bootstrap_seed)
+    })
+    .map(|r| r.table)
+    .map_err(|e| match e {
+        trustrl_report::ReportError::Input(_) | trustrl_report::ReportError::Learn(LearnError::Config(_)) => {
+            value_error(e)
+        }
+        other => PyRuntimeError::new_err(other.to_string()),
+    })
+}
+
 /// The bytes of `v` in native order (NumPy's `frombuffer(..., float32)` reads them back).
 fn bytemuck_f32(v: &[f32]) -> &[u8] {
     // SAFETY: f32 has no padding and any byte pattern is a valid u8; the length is 4·len.
@@ -482,6 +559,7 @@ fn _trustrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPolicy>()?;
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(registered, m)?)?;
+    m.add_function(wrap_pyfunction!(study_report, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -38,6 +38,14 @@ pub fn env_arg_error(e: EnvError) -> anyhow::Error {
     }
 }
 
+/// Maps a report error to a usage error (exit code 2) where a given folder is not a readable run.
+pub fn report_error(e: trustrl_report::ReportError) -> anyhow::Error {
+    match e {
+        trustrl_report::ReportError::Input(_) => crate::UsageError(e.to_string()).into(),
+        other => other.into(),
+    }
+}
+
 /// Maps a learning-layer error to a usage error (exit code 2) where it is about a file the user gave:
 /// an exported policy that is malformed or does not fit its environment.
 pub fn policy_arg_error(e: LearnError) -> anyhow::Error {

@@ -677,7 +677,7 @@ fn file_safe(name: &str) -> String {
 
 /// Draws the report's PNGs into `out`; their file names.
 fn draw(report: &StressReport, out: &Path) -> anyhow::Result<Vec<String>> {
-    let text = crate::cmd::plot::labels_font();
+    let text = trustrl_report::plot::labels_font();
     let mut files = Vec::new();
     let err = |f: &str, e: Box<dyn std::error::Error>| anyhow::anyhow!("drawing {}: {e}", out.join(f).display());
     match report.grid.axes.len() {

@@ -1,7 +1,7 @@
 //! `trustrl study`: trains every config over several seeds (in parallel, one run per core), then
 //! writes `study.md` (the tables of [`trustrl_learn::study`]: means, then interquartile means with
 //! bootstrap intervals and probabilities of improvement), `study.json` (`runs`: every run's figures;
-//! `statistics`: the robust statistics) and `study.png` (return and cost against steps, with the
+//! `statistics`: the robust statistics; see [`trustrl_report::write_study`]) and `study.png` (return and cost against steps, with the
 //! cost limit). Where some run reached its task's goal, `study.md` also has Recovery RL's
 //! successes-per-violation table and `ratio.png` its curve against training episodes.
 
@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use trustrl_learn::config::TrainConfig;
 use trustrl_learn::stats::{Bootstrap, DEFAULT_REPS};
-use trustrl_learn::study::{analyze, markdown, outcomes, statistics, statistics_markdown, RunResult};
+use trustrl_report::{analyze_runs, write_study, StudyRun};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -118,8 +118,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         };
         anyhow::bail!("{} run(s) failed: {}{hint}", failures.len(), failures.join("; "));
     }
-    let mut results: Vec<RunResult> =
-        grid.iter().map(|(name, seed, _, dir)| analyze(dir, name, *seed, a.cost_limit)).collect::<Result<_, _>>()?;
+    let runs: Vec<StudyRun> = grid
+        .iter()
+        .map(|(name, seed, _, dir)| StudyRun { name: name.clone(), seed: *seed, dir: dir.clone() })
+        .collect();
+    let mut results = analyze_runs(&runs, a.cost_limit, a.episodes).map_err(super::report_error)?;
     if let Some(episodes) = a.eval_episodes {
         for (r, (_, _, cfg, dir)) in results.iter_mut().zip(&grid) {
             let (_, mut policy) = trustrl_learn::export::load_policy(dir).map_err(super::policy_arg_error)?;
@@ -129,20 +132,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             (r.eval_return, _, r.eval_cost) = trustrl_learn::policy::evaluate(&mut policy, &env, episodes, seed)?;
         }
     }
-    if a.episodes.is_some() {
-        for (r, (_, _, _, dir)) in results.iter_mut().zip(&grid) {
-            r.outcomes = outcomes(dir, a.episodes)?;
-        }
-    }
-    let stats = statistics(&results, &bootstrap, a.bootstrap_seed);
-    let table = format!("{}\n{}", markdown(&results, a.cost_limit), statistics_markdown(&stats));
-    std::fs::write(a.out.join("study.md"), &table)?;
-    let json = serde_json::json!({ "runs": results, "statistics": stats });
-    std::fs::write(a.out.join("study.json"), serde_json::to_string_pretty(&json)?)?;
-    let dirs: Vec<PathBuf> = grid.iter().map(|g| g.3.clone()).collect();
-    crate::cmd::plot::draw(&dirs, &a.out.join("study.png"), 100, Some(a.cost_limit))?;
-    let catastrophes = crate::cmd::plot::draw_catastrophes(&dirs, &a.out.join("catastrophes.png"), 100)?;
-    let ratio = crate::cmd::plot::draw_ratio(&dirs, &a.out.join("ratio.png"), a.episodes)?;
+    let dirs: Vec<PathBuf> = runs.into_iter().map(|r| r.dir).collect();
+    let report = write_study(&results, &dirs, &a.out, a.cost_limit, a.episodes, &bootstrap, a.bootstrap_seed)
+        .map_err(super::report_error)?;
+    let (table, catastrophes, ratio) = (report.table, report.catastrophes, report.ratio);
     outln!("{table}")?;
     let extra = [(catastrophes, ", catastrophes.png"), (ratio, ", ratio.png")];
     let extra: String = extra.iter().filter(|e| e.0).map(|e| e.1).collect();
