@@ -8,7 +8,7 @@ gymnasium.make(...).unwrapped (no checker wrappers on either side), and (2) the 
 environments at 64 and 512 copies: trustrl.make_vec against Gymnasium's NumPy-vectorized
 CartPoleVectorEnv (gymnasium.make_vec(..., vectorization_mode="vector_entry_point")), every copy
 pushed right each step (autoresets included), trustrl with copy=True (fresh arrays, as Gymnasium
-returns) and copy=False (its preallocated buffers). Targets: >= 2x and >= 5x.
+returns) and copy=False (its preallocated buffers), on 1 and 2 threads. Targets: >= 2x and >= 5x.
 """
 
 import argparse
@@ -52,9 +52,13 @@ def main():
     for n in (64, 512):
         gv = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
         g = vector(gv, n, a.vec_steps)
-        for copy in (True, False):
-            t = vector(trustrl.make_vec("CartPole-v1", n, copy=copy), n, a.vec_steps)
-            print(f"vector, {n} copies: gymnasium {g:,.0f} steps/s, trustrl (copy={copy}) {t:,.0f} steps/s, ratio {t / g:.2f}")
+        for threads in (1, 2):
+            for copy in (True, False):
+                t = vector(trustrl.make_vec("CartPole-v1", n, threads=threads, copy=copy), n, a.vec_steps)
+                print(
+                    f"vector, {n} copies: gymnasium {g:,.0f} steps/s, trustrl (threads={threads}, copy={copy}) "
+                    f"{t:,.0f} steps/s, ratio {t / g:.2f}"
+                )
 
 
 if __name__ == "__main__":

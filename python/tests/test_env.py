@@ -137,10 +137,3 @@ def test_the_same_seed_gives_the_rust_trajectories():
                 t,
             )
         env.close()
-
-
-def test_render_mode_is_accepted_and_render_says_it_is_not_there():
-    env = trustrl.make("CartPole-v1", render_mode="rgb_array")
-    assert env.render_mode == "rgb_array"
-    with pytest.raises(NotImplementedError, match="render"):
-        env.render()

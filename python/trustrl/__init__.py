@@ -167,6 +167,9 @@ class TrustrlEnv(gym.Env):
     def _action(self, action: Any):
         space = self.action_space
         if isinstance(space, spaces.Discrete):
+            # The common cases without NumPy (half the cost of a step); Rust checks the range.
+            if type(action) is int or isinstance(action, np.integer):
+                return int(action)
             return int(_checked(self.trustrl_spec, action, (), integer=True))
         if isinstance(space, spaces.Box):
             return _checked(self.trustrl_spec, action, space.shape, integer=False).reshape(-1).tolist()
