@@ -41,6 +41,9 @@ struct PyEnv {
     max_episode_steps: Option<u32>,
 }
 
+/// `(name, value, min, max, doc)` of one physical parameter.
+type ParamRow = (String, f64, f64, f64, String);
+
 /// How `step` reads a Python action: the action space's kind, fixed at construction.
 #[derive(Debug, Clone, Copy)]
 enum ActionKind {
@@ -208,7 +211,7 @@ impl PyEnv {
     }
 
     /// The physical parameters: `(name, value, min, max, doc)` each.
-    fn params(&mut self) -> PyResult<Vec<(String, f64, f64, f64, String)>> {
+    fn params(&mut self) -> PyResult<Vec<ParamRow>> {
         let env = self.env()?;
         env.param_specs()
             .iter()

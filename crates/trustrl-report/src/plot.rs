@@ -15,7 +15,7 @@ const FONTS: &[&str] = &[
     "/usr/share/fonts/dejavu/DejaVuSans.ttf",
 ];
 
-/// Registers the first font of [`FONTS`] found, once per process; whether labels can be drawn.
+/// Registers the first font of `FONTS` (DejaVu Sans) found, once per process; whether labels can be drawn.
 pub fn labels_font() -> bool {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *REGISTERED.get_or_init(|| {
