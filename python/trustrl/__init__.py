@@ -246,26 +246,24 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
         self._mask = np.ones(n, dtype=bool)
         self._mask.flags.writeable = False
         if isinstance(self.single_action_space, spaces.Discrete):
-            self._act_dtype, self._act_shape = np.int64, (n,)
+            self._act_dtype, self._act_shape, self._act_kinds = np.int64, (n,), "iu"
         else:
             self._act_dtype, self._act_shape = np.float32, (n, *self.single_action_space.shape)
+            self._act_kinds = "f"
+        self._act_buf = np.zeros(self._act_shape, dtype=self._act_dtype)
+        self._act_addr = self._act_buf.ctypes.data
 
     @property
     def trustrl_spec(self) -> str:
         return self._envs.spec
 
     def _results(self):
-        c = np.copy if self._copy else (lambda a: a)
-        term, trunc, catastrophe, success = self._flags
-        infos = {
-            "cost": c(self._costs),
-            "_cost": self._mask,
-            "catastrophe": c(catastrophe),
-            "_catastrophe": self._mask,
-            "success": c(success),
-            "_success": self._mask,
-        }
-        return c(self._obs), c(self._rewards), c(term), c(trunc), infos
+        obs, rewards, costs, flags = self._obs, self._rewards, self._costs, self._flags
+        if self._copy:
+            obs, rewards, costs, flags = obs.copy(), rewards.copy(), costs.copy(), flags.copy()
+        m = self._mask
+        infos = {"cost": costs, "_cost": m, "catastrophe": flags[2], "_catastrophe": m, "success": flags[3], "_success": m}
+        return obs, rewards, flags[0], flags[1], infos
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
@@ -275,10 +273,13 @@ class TrustrlVectorEnv(gym.vector.VectorEnv):
         return obs, infos
 
     def step(self, actions):
-        discrete = isinstance(self.single_action_space, spaces.Discrete)
-        a = _checked(self.trustrl_spec, actions, self._act_shape, integer=discrete)
-        a = np.ascontiguousarray(a, dtype=self._act_dtype)
-        self._envs.step_into(a.ctypes.data, a.nbytes, self._out)
+        a = actions
+        # The common case (an array of the right shape and kind) is copied into the preallocated
+        # action buffer without further checks; anything else goes through `_checked`.
+        if not (type(a) is np.ndarray and a.shape == self._act_shape and a.dtype.kind in self._act_kinds):
+            a = _checked(self.trustrl_spec, a, self._act_shape, integer=self._act_dtype is np.int64)
+        np.copyto(self._act_buf, a, casting="unsafe")
+        self._envs.step_into(self._act_addr, self._act_buf.nbytes, self._out)
         return self._results()
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -29,8 +29,12 @@ pub struct EpisodeSummary {
 
 /// Typed per-step information (Gymnasium's `info` dict, without string keys).
 ///
-/// Fields are `None` where an environment or wrapper does not provide them.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// Fields are `None` where an environment or wrapper does not provide them. The records most steps
+/// lack (the episode summary, the intervention) are boxed: every step moves an `Info` through the
+/// environment, its wrappers and a vector's buffers, and with them inline (232 bytes) CartPole's
+/// vector step ran at half its speed (issue 16; 56 bytes now). Allocation happens only on the steps
+/// that carry one, which are rare (episode ends) or already costly (a shield's judgement).
+#[derive(Debug, Clone, PartialEq, Default)]
 #[non_exhaustive]
 pub struct Info {
     /// Probability of the sampled transition (toy-text environments).
@@ -38,7 +42,7 @@ pub struct Info {
     /// Bit `i` set ⇔ action `i` changes the state or is legal (Taxi's `action_mask`).
     pub action_mask: Option<u64>,
     /// Set on the step that ends an episode, by the episode-statistics wrapper.
-    pub episode: Option<EpisodeSummary>,
+    pub episode: Option<Box<EpisodeSummary>>,
     /// An event a safety layer must prevent (a crash, a fall, touching a wall), distinct from the
     /// per-step cost that a budget averages: a cost limit tolerates some cost, a catastrophe is
     /// never acceptable. Set by the environment (or a layer that detects one).
@@ -49,13 +53,13 @@ pub struct Info {
     pub success: bool,
     /// What a safety layer between the policy and the environment (a shield, an overseer) did with
     /// this step's action; `None` where no such layer is present.
-    pub intervention: Option<Intervention>,
+    pub intervention: Option<Box<Intervention>>,
 }
 
 /// Largest continuous action dimension an [`Intervention`] records in full (actions are kept
-/// inline so that [`Info`] stays `Copy` and allocation-free). 8 covers a 7-joint arm; every step
-/// moves an `Info`, and at 16 its size made CartPole's vector step 25 % slower (issue 16).
-pub const MAX_RECORDED_DIM: usize = 8;
+/// inline so that the record is `Copy`; [`Info`] holds it boxed, so its size does not weigh on
+/// steps without one).
+pub const MAX_RECORDED_DIM: usize = 16;
 
 /// An action as a safety layer records it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -461,7 +465,7 @@ impl Phase {
 }
 
 /// The step outcome without the observation, as buffer-based code receives it.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Transition {
     pub reward: f64,
     pub cost: f64,

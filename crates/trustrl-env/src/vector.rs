@@ -14,7 +14,8 @@
 //! **Threads**: with `threads > 1` the copies are split into contiguous chunks; the calling thread
 //! steps the first chunk and persistent workers the others. Workers spin briefly for the next command
 //! and then park. Each copy is stepped by exactly one thread in a fixed order, so results do not depend
-//! on the number of threads (tested).
+//! on the number of threads (tested). Each thread writes its copies' results straight into the
+//! vector's buffers (disjoint rows), so nothing is gathered after a step.
 //!
 //! Two ways to drive it: [`VecEnv::step`] takes one batch of actions per call (the caller evaluates
 //! the policy, e.g. batched on a network); [`VecEnv::rollout`] collects a whole segment with a
@@ -432,8 +433,8 @@ impl<E: DynEnv> Chunk<E> {
         out.costs[j] = t.cost;
         out.terminated[j] = t.terminated;
         out.truncated[j] = t.truncated;
-        out.infos[j] = t.info;
         out.obs_masks[j] = t.info.action_mask;
+        out.infos[j] = t.info;
         if t.terminated || t.truncated {
             match mode {
                 Autoreset::NextStep => self.needs_reset[j] = true,
@@ -529,7 +530,7 @@ impl<E: DynEnv> Chunk<E> {
                 b.truncated[k] = tr.truncated;
                 b.autoreset[k] = false;
                 if let Some(e) = tr.info.episode {
-                    x.episodes.push((j, t, e));
+                    x.episodes.push((j, t, *e));
                 }
                 if tr.terminated || tr.truncated {
                     match mode {

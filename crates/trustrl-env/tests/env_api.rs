@@ -353,3 +353,10 @@ fn a_snapshot_of_another_env_is_a_clear_error() {
     let mut pendulum = make("Pendulum-v1").unwrap();
     assert!(matches!(pendulum.restore(&cart), Err(EnvError::Snapshot(_))));
 }
+
+/// Every step moves an `Info` several times (environment, wrappers, a vector's buffers): at 232
+/// bytes CartPole's vector step ran at half its speed. The rare records are boxed to keep it small.
+#[test]
+fn info_stays_small_enough_to_move_every_step() {
+    assert!(std::mem::size_of::<trustrl_env::Info>() <= 64, "{} bytes", std::mem::size_of::<trustrl_env::Info>());
+}

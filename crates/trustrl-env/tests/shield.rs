@@ -32,7 +32,7 @@ fn run_right(env: &mut dyn DynEnv, steps: usize) -> Vec<(f32, trustrl_env::Inter
     for _ in 0..steps {
         let before = obs[2];
         let t = env.step_into(ActionRef::Discrete(1), &mut obs).unwrap();
-        out.push((before, t.info.intervention.expect("every shielded step is recorded"), t.info.action_mask));
+        out.push((before, *t.info.intervention.expect("every shielded step is recorded"), t.info.action_mask));
         if t.terminated || t.truncated {
             env.reset_into(None, &mut obs).unwrap();
         }

@@ -38,7 +38,7 @@ fn episode_stats_sum_return_cost_and_length() {
         assert!(s.info.episode.is_none());
     };
     assert_eq!((summary.ret, summary.length, summary.cost), (ret, len, 0.0));
-    assert_eq!(env.recent().back(), Some(&summary));
+    assert_eq!(env.recent().back(), Some(&*summary));
     assert_eq!(env.episodes(), 1);
 }
 

@@ -320,7 +320,7 @@ impl DynEnv for Shielded {
             record.reference_blocked = record.reference_blocked.or(inner.reference_blocked);
             record.labelled |= inner.labelled;
         }
-        t.info.intervention = Some(record);
+        t.info.intervention = Some(Box::new(record));
         self.after_observation(&mut t.info)?;
         obs.copy_from_slice(&self.obs);
         Ok(t)

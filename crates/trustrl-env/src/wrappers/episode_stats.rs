@@ -46,7 +46,7 @@ impl<E: Env> Wrapper for EpisodeStats<E> {
         self.current.cost += s.cost;
         self.current.length += 1;
         if s.done() {
-            s.info.episode = Some(self.current);
+            s.info.episode = Some(Box::new(self.current));
             if self.buffer_length > 0 {
                 if self.recent.len() == self.buffer_length {
                     self.recent.pop_front();

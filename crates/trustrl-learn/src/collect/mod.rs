@@ -256,7 +256,7 @@ impl Stepper {
             // A label is the merged intervention record's proposal and `blocked`: exactly the
             // overseer's judgement where `oversight` is the only intervening layer (the documented
             // requirement); another layer's block or replacement would be folded into it.
-            let labelled = self.venv.infos()[i].intervention.filter(|iv| iv.labelled);
+            let labelled = self.venv.infos()[i].intervention.as_deref().copied().filter(|iv| iv.labelled);
             if let (Some(iv), Some(acted_on)) = (labelled, &self.acted_on) {
                 let d = self.venv.obs_dim();
                 if let Some(ActionRef::Discrete(action)) = iv.proposed.as_ref() {
@@ -332,7 +332,7 @@ impl Stepper {
     }
     /// The intervention that replaced copy `i`'s proposal on the last step, if one did.
     pub fn replaced(&self, i: usize) -> Option<&Intervention> {
-        self.venv.infos()[i].intervention.as_ref().filter(|iv| iv.replaced)
+        self.venv.infos()[i].intervention.as_deref().filter(|iv| iv.replaced)
     }
     /// The records of copy `i`'s last step, for the buffers.
     pub fn flags(&self, i: usize) -> Flags {
@@ -370,7 +370,7 @@ impl Stepper {
     /// proposal ran anyway, as in penalty-only mode).
     pub fn learned_reward(&self, i: usize) -> f64 {
         let r = self.venv.rewards()[i];
-        match self.venv.infos()[i].intervention {
+        match self.venv.infos()[i].intervention.as_deref() {
             Some(iv) if iv.blocked && (self.learn_from == LearnFrom::Proposed || !iv.replaced) => r - iv.penalty,
             _ => r,
         }
