@@ -206,7 +206,9 @@ class TrustrlEnv(gym.Env):
 
 class TrustrlVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` copies of one trustrl environment stepped in Rust as a batch (the GIL released),
-    on ``threads`` threads. Autoreset is Gymnasium 1.x's NEXT_STEP (``metadata["autoreset_mode"]``):
+    on ``threads`` threads; a bare ``CartPole-v1`` (no wrappers) is stepped by trustrl's CartPole
+    kernel instead, on the calling thread, faster on one core than the general path on two (its
+    results are the same, bit for bit). Autoreset is Gymnasium 1.x's NEXT_STEP (``metadata["autoreset_mode"]``):
     the step after a copy ends resets it, with reward 0, cost 0 and both flags false. ``reset(seed=s)``
     seeds copy ``i`` with ``s + i``, as Gymnasium does, so copy ``i`` follows ``make(spec)`` reset
     with ``s + i``. ``infos`` holds arrays ``cost``, ``catastrophe``, ``success`` with their

@@ -32,7 +32,8 @@
 //! - [`Info`]: typed per-step records, with room for safety layers: the `catastrophe` flag, the
 //!   [`Intervention`] record (proposed and executed action, replaced, penalty) and an action mask.
 //! - [`vector::VecEnv`]: N copies stepped as a batch into contiguous buffers, with an explicit
-//!   autoreset mode and optional worker threads.
+//!   autoreset mode and optional worker threads; [`classic::CartPoleVec`] the same for CartPole-v1
+//!   alone, in passes over all copies (Gymnasium's `CartPoleVectorEnv`).
 //! - [`check_env`]: checks a user's environment against the contract; [`parity`] replays Gymnasium's
 //!   recorded episodes; [`render::classic`] draws the classic-control environments as RGB frames.
 //!

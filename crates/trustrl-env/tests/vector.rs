@@ -233,3 +233,49 @@ fn a_vector_snapshot_resumes_bit_for_bit_under_any_thread_count() {
         assert_eq!(run(&mut v, 300), run(&mut resumed, 300), "{mode:?}");
     }
 }
+
+/// The CartPole kernel is the general vector of CartPole-v1 copies, bit for bit: resets, seeds,
+/// terminations, truncations at the limit and next-step autoresets, with changed physics too.
+#[test]
+fn the_cartpole_kernel_steps_exactly_as_the_general_vector() {
+    use rand::{Rng, SeedableRng};
+    use trustrl_env::classic::{CartPole, CartPoleParams, CartPoleVec};
+    use trustrl_env::vector::{VecActions, VecConfig, VecEnv};
+    use trustrl_env::{boxed, wrappers::TimeLimit, Env};
+    for (limit, masspole) in [(500, 0.1), (30, 0.3)] {
+        let n = 16;
+        let params = CartPoleParams { masspole, ..CartPoleParams::default() };
+        let mut kernel = CartPoleVec::new(n, params, limit).unwrap();
+        let mut general = VecEnv::from_fn(n, VecConfig::default(), |_| {
+            let mut env = CartPole::new();
+            env.params_mut().masspole = masspole;
+            Ok(boxed(TimeLimit::new(env, limit)))
+        })
+        .unwrap();
+        assert!(kernel.step(&vec![0; n]).is_err(), "step before reset");
+        kernel.reset(Some(7)).unwrap();
+        general.reset(Some(7)).unwrap();
+        assert_eq!(kernel.obs(), general.obs());
+        let mut rng = trustrl_env::EnvRng::seed_from_u64(1);
+        let (mut truncations, mut terminations, mut autoresets) = (0, 0, 0);
+        for t in 0..3000 {
+            // Mostly alternating pushes (episodes long enough to reach a 30-step limit), some random.
+            let a: Vec<usize> =
+                (0..n).map(|i| if rng.random::<f64>() < 0.2 { rng.random_range(0..2) } else { (t + i) % 2 }).collect();
+            kernel.step(&a).unwrap();
+            general.step(VecActions::Discrete(&a)).unwrap();
+            assert_eq!(kernel.obs(), general.obs(), "step {t}");
+            assert_eq!(kernel.rewards(), general.rewards(), "step {t}");
+            assert_eq!(kernel.terminated(), general.terminated(), "step {t}");
+            assert_eq!(kernel.truncated(), general.truncated(), "step {t}");
+            assert_eq!(kernel.autoreset(), general.autoreset(), "step {t}");
+            truncations += kernel.truncated().iter().filter(|&&x| x).count();
+            terminations += kernel.terminated().iter().filter(|&&x| x).count();
+            autoresets += kernel.autoreset().iter().filter(|&&x| x).count();
+        }
+        assert!(terminations > 0 && autoresets > 0, "{limit}: {terminations} terminations");
+        assert!(limit == 500 || truncations > 0, "the 30-step limit is reached");
+        let bad = kernel.step(&[1, 2].repeat(n / 2));
+        assert!(matches!(bad, Err(trustrl_env::EnvError::InVector { index: 1, .. })), "{bad:?}");
+    }
+}

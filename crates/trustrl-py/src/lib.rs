@@ -14,8 +14,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::sync::{Arc, Mutex};
+use trustrl_env::classic::{CartPoleParams, CartPoleVec};
 use trustrl_env::vector::{VecActions, VecConfig, VecEnv};
-use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvMaker, Info, Space};
+use trustrl_env::{ActionRef, DynEnv, EnvConfig, EnvMaker, Info, PhysicalParams, Space};
 use trustrl_learn::policy::{BatchActions, BatchScratch, Policy};
 use trustrl_learn::LearnError;
 
@@ -259,14 +260,48 @@ impl PyEnv {
 #[pyclass(name = "VecEnv", module = "trustrl._trustrl")]
 struct PyVecEnv {
     /// `None` once closed; the mutex only makes the class `Sync` (see [`PyEnv::env`]).
-    envs: Option<Mutex<VecEnv>>,
+    envs: Option<Mutex<Backend>>,
     spec: String,
+    observation_space: Space,
+    action_space: Space,
     discrete: Vec<usize>,
     continuous: Vec<f32>,
 }
 
+/// What steps the copies: the general vector, or for a bare `CartPole-v1` (no wrappers) the
+/// CartPole kernel, which gives the same results bit for bit (tested in trustrl-env) in a loop
+/// without the general path's per-copy overhead, as Gymnasium's `CartPoleVectorEnv` does.
+enum Backend {
+    General(Box<VecEnv>),
+    CartPole(Box<CartPoleVec>),
+}
+
+impl Backend {
+    fn num_envs(&self) -> usize {
+        match self {
+            Backend::General(v) => v.num_envs(),
+            Backend::CartPole(v) => v.num_envs(),
+        }
+    }
+    fn reset(&mut self, seed: Option<u64>) -> trustrl_env::Result<()> {
+        match self {
+            Backend::General(v) => v.reset(seed),
+            Backend::CartPole(v) => v.reset(seed),
+        }
+    }
+    fn step(&mut self, actions: VecActions<'_>) -> trustrl_env::Result<()> {
+        match (self, actions) {
+            (Backend::General(v), a) => v.step(a),
+            (Backend::CartPole(v), VecActions::Discrete(a)) => v.step(a),
+            (Backend::CartPole(_), _) => {
+                Err(trustrl_env::EnvError::InvalidAction("CartPole takes discrete actions".into()))
+            }
+        }
+    }
+}
+
 impl PyVecEnv {
-    fn envs(&mut self) -> PyResult<&mut VecEnv> {
+    fn envs(&mut self) -> PyResult<&mut Backend> {
         live(&mut self.envs, &self.spec)
     }
 
@@ -275,9 +310,10 @@ impl PyVecEnv {
     fn step_only(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<()> {
         let (mut discrete, mut continuous) = (std::mem::take(&mut self.discrete), std::mem::take(&mut self.continuous));
         let spec = self.spec.clone();
+        let space = self.action_space.clone();
         let envs = self.envs()?;
         let n = envs.num_envs();
-        let result = match envs.action_space() {
+        let result = match &space {
             Space::Discrete(_) => {
                 if actions.len() != 8 * n {
                     Err(value_error(format!("{spec}: {n} int64 actions are {} bytes, got {}", 8 * n, actions.len())))
@@ -325,19 +361,32 @@ impl PyVecEnv {
 /// # Safety
 /// Every address is a live, writable, aligned, C-contiguous array of exactly that size for the
 /// whole call (`trustrl.TrustrlVectorEnv` owns them; the method taking them is private).
-unsafe fn write_out(envs: &VecEnv, out: &[usize; 7]) {
+unsafe fn write_out(envs: &Backend, out: &[usize; 7]) {
     let n = envs.num_envs();
-    let obs = envs.obs();
-    std::ptr::copy_nonoverlapping(obs.as_ptr(), out[0] as *mut f32, obs.len());
-    std::ptr::copy_nonoverlapping(envs.rewards().as_ptr(), out[1] as *mut f64, n);
-    std::ptr::copy_nonoverlapping(envs.costs().as_ptr(), out[2] as *mut f64, n);
     let bytes = |p: usize| std::slice::from_raw_parts_mut(p as *mut u8, n);
     let (term, trunc, cat, succ) = (bytes(out[3]), bytes(out[4]), bytes(out[5]), bytes(out[6]));
-    for i in 0..n {
-        term[i] = envs.terminated()[i] as u8;
-        trunc[i] = envs.truncated()[i] as u8;
-        cat[i] = envs.infos()[i].catastrophe as u8;
-        succ[i] = envs.infos()[i].success as u8;
+    let (obs, rewards, terminated, truncated) = match envs {
+        Backend::General(v) => (v.obs(), v.rewards(), v.terminated(), v.truncated()),
+        Backend::CartPole(v) => (v.obs(), v.rewards(), v.terminated(), v.truncated()),
+    };
+    std::ptr::copy_nonoverlapping(obs.as_ptr(), out[0] as *mut f32, obs.len());
+    std::ptr::copy_nonoverlapping(rewards.as_ptr(), out[1] as *mut f64, n);
+    // A bool is one byte, 0 or 1: NumPy's bool_ layout.
+    std::ptr::copy_nonoverlapping(terminated.as_ptr().cast::<u8>(), term.as_mut_ptr(), n);
+    std::ptr::copy_nonoverlapping(truncated.as_ptr().cast::<u8>(), trunc.as_mut_ptr(), n);
+    match envs {
+        Backend::General(v) => {
+            std::ptr::copy_nonoverlapping(v.costs().as_ptr(), out[2] as *mut f64, n);
+            for (i, info) in v.infos().iter().enumerate() {
+                cat[i] = info.catastrophe as u8;
+                succ[i] = info.success as u8;
+            }
+        }
+        Backend::CartPole(_) => {
+            std::ptr::write_bytes(out[2] as *mut f64, 0, n);
+            cat.fill(0);
+            succ.fill(0);
+        }
     }
 }
 
@@ -358,8 +407,27 @@ impl PyVecEnv {
         if matches!(maker.action_space(), Space::MultiDiscrete(_)) {
             return Err(value_error(format!("{spec}: vector environments take discrete or box actions")));
         }
-        let envs = maker.make_vec(num_envs, VecConfig { threads, ..VecConfig::default() }).map_err(value_error)?;
-        Ok(PyVecEnv { envs: Some(Mutex::new(envs)), spec, discrete: Vec::new(), continuous: Vec::new() })
+        let c = maker.config();
+        let envs = if c.id == "CartPole-v1" && c.wrappers.is_empty() && c.options.is_empty() {
+            let mut params = CartPoleParams::default();
+            for (name, &value) in &c.params {
+                params.set(name, value).map_err(value_error)?;
+            }
+            let limit = maker.max_episode_steps().unwrap_or(500);
+            Backend::CartPole(Box::new(CartPoleVec::new(num_envs, params, limit).map_err(value_error)?))
+        } else {
+            Backend::General(Box::new(
+                maker.make_vec(num_envs, VecConfig { threads, ..VecConfig::default() }).map_err(value_error)?,
+            ))
+        };
+        Ok(PyVecEnv {
+            envs: Some(Mutex::new(envs)),
+            spec,
+            observation_space: maker.observation_space().clone(),
+            action_space: maker.action_space().clone(),
+            discrete: Vec::new(),
+            continuous: Vec::new(),
+        })
     }
 
     #[getter]
@@ -368,11 +436,13 @@ impl PyVecEnv {
     }
 
     fn observation_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
-        describe(py, self.envs()?.observation_space())
+        self.envs()?;
+        describe(py, &self.observation_space)
     }
 
     fn action_space(&mut self, py: Python<'_>) -> PyResult<PyObject> {
-        describe(py, self.envs()?.action_space())
+        self.envs()?;
+        describe(py, &self.action_space)
     }
 
     /// Resets every copy (copy `i` seeded `seed + i`) and writes the buffers to `out` (see

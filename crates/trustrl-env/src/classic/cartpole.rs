@@ -33,12 +33,17 @@ const X_THRESHOLD: f64 = 2.4;
 /// `[gravity, masscart, masspole, length, tau]`; shared with [`crate::safety::SafeCartPole`].
 #[inline]
 pub(crate) fn euler_step(state: [f64; 4], force: f64, physics: [f64; 5]) -> [f64; 4] {
+    euler_step_trig(state, force, physics, state[2].sin(), state[2].cos())
+}
+
+/// [`euler_step`] given the sine and cosine of the pole angle (`state[2]`), so that a batch can
+/// take them for all its copies first.
+#[inline]
+fn euler_step_trig(state: [f64; 4], force: f64, physics: [f64; 5], sintheta: f64, costheta: f64) -> [f64; 4] {
     let [gravity, masscart, masspole, length, tau] = physics;
     let total_mass = masspole + masscart;
     let polemass_length = masspole * length;
     let [mut x, mut x_dot, mut theta, mut theta_dot] = state;
-    let costheta = theta.cos();
-    let sintheta = theta.sin();
     let temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
     let thetaacc =
         (gravity * sintheta - costheta * temp) / (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
@@ -136,5 +141,159 @@ impl Env for CartPole {
         let terminated = out_of_bounds(self.state);
         self.phase = Phase::after(terminated);
         Ok(Step { obs: self.obs(), reward: 1.0, cost: 0.0, terminated, truncated: false, info: Info::default() })
+    }
+}
+/// `n` CartPole-v1 copies (with its 500-step time limit) stepped together, a pass over all copies
+/// at a time: Gymnasium's `CartPoleVectorEnv`, and what `trustrl.make_vec("CartPole-v1", n)` steps
+/// from Python.
+///
+/// The same as a [`crate::vector::VecEnv`] of `make("CartPole-v1")` copies under
+/// [`crate::vector::Autoreset::NextStep`], bit for bit (tested): copy `i` is reset with seed
+/// `s + i`, steps with the same Euler step and bounds as [`CartPole`], is truncated at the time
+/// limit and, on the call after its episode ended, is reset instead of stepped (reward 0, both flags false,
+/// `autoreset()[i]` set). It exists because the general vector steps each copy through
+/// `DynEnv`, a `Result<Transition>` and the vector's per-copy bookkeeping (about 75 ns a copy
+/// here); this loop keeps only the physics (about 25 ns), the difference that decides a
+/// 512-copy vector's speed from Python. No cost, catastrophe or success (always 0 / false) and no
+/// disturbance input; for wrappers, shields or pushes use the general vector.
+#[derive(Debug, Clone)]
+pub struct CartPoleVec {
+    envs: Vec<CartPole>,
+    max_episode_steps: u32,
+    elapsed: Vec<u32>,
+    needs_reset: Vec<bool>,
+    obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    autoreset: Vec<bool>,
+    /// `(sin θ, cos θ)` of every copy: taken in a loop of their own before the physics, so the
+    /// out-of-order core overlaps the copies' libm calls (the step of 512 copies took 20 µs with
+    /// them inline, 13.5 µs so, from Python).
+    trig: Vec<(f64, f64)>,
+    /// Every copy's next state, before the copies that autoreset are reset instead.
+    next: Vec<[f64; 4]>,
+    was_reset: bool,
+}
+
+impl CartPoleVec {
+    /// `n` copies with physics `params` and episodes of at most `max_episode_steps` steps
+    /// (CartPole-v1's is 500).
+    pub fn new(n: usize, params: CartPoleParams, max_episode_steps: u32) -> Result<Self> {
+        if n == 0 || max_episode_steps == 0 {
+            return Err(crate::EnvError::InvalidConfig(
+                "a CartPole vector needs at least one copy and a time limit of at least 1".into(),
+            ));
+        }
+        let env = CartPole { params, ..CartPole::new() };
+        Ok(CartPoleVec {
+            envs: vec![env; n],
+            max_episode_steps,
+            elapsed: vec![0; n],
+            needs_reset: vec![false; n],
+            obs: vec![0.0; 4 * n],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            autoreset: vec![false; n],
+            trig: vec![(0.0, 0.0); n],
+            next: vec![[0.0; 4]; n],
+            was_reset: false,
+        })
+    }
+
+    /// Resets every copy; `Some(s)` seeds copy `i` with `s + i`.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let r = env.reset(seed.map(|s| s.wrapping_add(i as u64)))?;
+            self.obs[4 * i..4 * i + 4].copy_from_slice(&r.obs);
+        }
+        self.elapsed.fill(0);
+        self.needs_reset.fill(false);
+        self.rewards.fill(0.0);
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.autoreset.fill(false);
+        self.was_reset = true;
+        Ok(())
+    }
+
+    /// Steps every copy with its action (0 or 1), or resets the copies whose episode ended on the
+    /// previous call. Errors (before anything changes) on an action out of range or before `reset`.
+    pub fn step(&mut self, actions: &[usize]) -> Result<()> {
+        if !self.was_reset {
+            return Err(crate::EnvError::StepBeforeReset);
+        }
+        let n = self.envs.len();
+        if actions.len() != n {
+            return Err(crate::EnvError::InvalidAction(format!(
+                "expected {n} discrete actions, got {}",
+                actions.len()
+            )));
+        }
+        if let Some(i) = actions.iter().position(|&a| a >= 2) {
+            return Err(crate::EnvError::InVector {
+                index: i,
+                error: Box::new(crate::EnvError::InvalidAction(format!(
+                    "discrete action {} is not in Discrete(2)",
+                    actions[i]
+                ))),
+            });
+        }
+        // Three passes: the libm calls, the physics of every copy (branch-free, so the copies'
+        // dependency chains of divisions overlap), then the bookkeeping.
+        for (t, env) in self.trig.iter_mut().zip(&self.envs) {
+            *t = (env.state[2].sin(), env.state[2].cos());
+        }
+        let p = &self.envs[0].params;
+        let physics = [p.gravity, p.masscart, p.masspole, p.length, p.tau];
+        let force_mag = p.force_mag;
+        for ((next, env), (&(sin, cos), &a)) in self.next.iter_mut().zip(&self.envs).zip(self.trig.iter().zip(actions))
+        {
+            let force = if a == 1 { force_mag } else { -force_mag };
+            *next = euler_step_trig(env.state, force, physics, sin, cos);
+        }
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let obs = &mut self.obs[4 * i..4 * i + 4];
+            if self.needs_reset[i] {
+                obs.copy_from_slice(&env.reset(None)?.obs);
+                self.elapsed[i] = 0;
+                self.needs_reset[i] = false;
+                self.rewards[i] = 0.0;
+                (self.terminated[i], self.truncated[i], self.autoreset[i]) = (false, false, true);
+                continue;
+            }
+            env.state = self.next[i];
+            let terminated = out_of_bounds(env.state);
+            env.phase = Phase::after(terminated);
+            self.elapsed[i] += 1;
+            let truncated = self.elapsed[i] >= self.max_episode_steps;
+            obs.copy_from_slice(&env.obs());
+            self.rewards[i] = 1.0;
+            (self.terminated[i], self.truncated[i], self.autoreset[i]) = (terminated, truncated, false);
+            self.needs_reset[i] = terminated || truncated;
+        }
+        Ok(())
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+    /// Observations, `n × 4`, copy-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    /// Which copies the last call reset instead of stepping.
+    pub fn autoreset(&self) -> &[bool] {
+        &self.autoreset
     }
 }

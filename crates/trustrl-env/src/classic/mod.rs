@@ -5,7 +5,7 @@
 //! their initial states reproduces every observation (see `tests/parity.rs`).
 
 pub use acrobot::{Acrobot, AcrobotParams};
-pub use cartpole::{CartPole, CartPoleParams, CARTPOLE_MAX_DISTURBANCE};
+pub use cartpole::{CartPole, CartPoleParams, CartPoleVec, CARTPOLE_MAX_DISTURBANCE};
 pub use continuous_mountain_car::{MountainCarContinuous, MountainCarContinuousParams};
 pub use mountain_car::{MountainCar, MountainCarParams};
 pub use pendulum::{Pendulum, PendulumParams, PENDULUM_MAX_DISTURBANCE};
