@@ -171,8 +171,9 @@ pub struct CartPoleVec {
     /// out-of-order core overlaps the copies' libm calls (the step of 512 copies took 20 µs with
     /// them inline, 13.5 µs so, from Python).
     trig: Vec<(f64, f64)>,
-    /// Every copy's next state, before the copies that autoreset are reset instead.
-    next: Vec<[f64; 4]>,
+    /// Every copy's physical state, contiguous (the `CartPole`s are only used to reset, with
+    /// their own seeded RNGs; their `state` is stale otherwise).
+    states: Vec<[f64; 4]>,
     was_reset: bool,
 }
 
@@ -197,7 +198,7 @@ impl CartPoleVec {
             truncated: vec![false; n],
             autoreset: vec![false; n],
             trig: vec![(0.0, 0.0); n],
-            next: vec![[0.0; 4]; n],
+            states: vec![[0.0; 4]; n],
             was_reset: false,
         })
     }
@@ -207,6 +208,7 @@ impl CartPoleVec {
         for (i, env) in self.envs.iter_mut().enumerate() {
             let r = env.reset(seed.map(|s| s.wrapping_add(i as u64)))?;
             self.obs[4 * i..4 * i + 4].copy_from_slice(&r.obs);
+            self.states[i] = env.state;
         }
         self.elapsed.fill(0);
         self.needs_reset.fill(false);
@@ -242,33 +244,33 @@ impl CartPoleVec {
         }
         // Three passes: the libm calls, the physics of every copy (branch-free, so the copies'
         // dependency chains of divisions overlap), then the bookkeeping.
-        for (t, env) in self.trig.iter_mut().zip(&self.envs) {
-            *t = (env.state[2].sin(), env.state[2].cos());
+        for (t, state) in self.trig.iter_mut().zip(&self.states) {
+            *t = (state[2].sin(), state[2].cos());
         }
         let p = &self.envs[0].params;
         let physics = [p.gravity, p.masscart, p.masspole, p.length, p.tau];
         let force_mag = p.force_mag;
-        for ((next, env), (&(sin, cos), &a)) in self.next.iter_mut().zip(&self.envs).zip(self.trig.iter().zip(actions))
-        {
+        for (state, (&(sin, cos), &a)) in self.states.iter_mut().zip(self.trig.iter().zip(actions)) {
             let force = if a == 1 { force_mag } else { -force_mag };
-            *next = euler_step_trig(env.state, force, physics, sin, cos);
+            *state = euler_step_trig(*state, force, physics, sin, cos);
         }
         for (i, env) in self.envs.iter_mut().enumerate() {
             let obs = &mut self.obs[4 * i..4 * i + 4];
             if self.needs_reset[i] {
+                // The step above was of a finished episode: it is dropped for the reset.
                 obs.copy_from_slice(&env.reset(None)?.obs);
+                self.states[i] = env.state;
                 self.elapsed[i] = 0;
                 self.needs_reset[i] = false;
                 self.rewards[i] = 0.0;
                 (self.terminated[i], self.truncated[i], self.autoreset[i]) = (false, false, true);
                 continue;
             }
-            env.state = self.next[i];
-            let terminated = out_of_bounds(env.state);
-            env.phase = Phase::after(terminated);
+            let state = self.states[i];
+            let terminated = out_of_bounds(state);
             self.elapsed[i] += 1;
             let truncated = self.elapsed[i] >= self.max_episode_steps;
-            obs.copy_from_slice(&env.obs());
+            obs.copy_from_slice(&state.map(|v| v as f32));
             self.rewards[i] = 1.0;
             (self.terminated[i], self.truncated[i], self.autoreset[i]) = (terminated, truncated, false);
             self.needs_reset[i] = terminated || truncated;
