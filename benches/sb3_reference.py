@@ -11,7 +11,6 @@ import argparse
 import time
 
 import gymnasium as gym
-import numpy as np
 import torch
 from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.env_util import make_vec_env
