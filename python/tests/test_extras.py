@@ -100,3 +100,26 @@ def test_sweep_grids_name_each_variant_by_its_values():
     ]
     with pytest.raises(ValueError, match="no values"):
         variants("ppo", {"ppo.n_envs": []})
+
+
+def test_bad_study_report_and_sweep_arguments_are_clear_errors(tmp_path, capsys):
+    from trustrl.sweep import main
+
+    with pytest.raises(ValueError, match="seeds"):
+        trustrl.study([CONFIGS / "ppo-cartpole.toml"], out=tmp_path, seeds=0)
+    with pytest.raises(ValueError, match="cannot read"):
+        trustrl.study([tmp_path / "missing.toml"], out=tmp_path)
+    with pytest.raises(ValueError, match="unknown field `n_envz`"):
+        trustrl.study([CONFIGS / "ppo-cartpole.toml"], out=tmp_path / "typo", overrides={"ppo.n_envz": 4})
+    assert not (tmp_path / "typo").exists(), "nothing trained"
+    with pytest.raises(ValueError, match="at least one run"):
+        trustrl.report([], out=tmp_path)
+    with pytest.raises(ValueError, match="bootstrap_reps"):
+        trustrl.report([("x", 0, tmp_path)], out=tmp_path, bootstrap_reps=0)
+    with pytest.raises(ValueError, match="episodes"):
+        trustrl.report([("x", 0, tmp_path)], out=tmp_path, episodes=0)
+    # The sweep's command line refuses malformed --param / --set before starting Ray.
+    for argv in (["--param", "ppo.learning_rate"], ["--set", "=1"], ["--param", "env=a/b"], ["--param", "ppo.n_envz=1,2"]):
+        assert main([str(CONFIGS / "ppo-cartpole.toml"), "--out", str(tmp_path / "sw"), *argv]) == 2, argv
+        assert "error:" in capsys.readouterr().err
+    assert not (tmp_path / "sw").exists()

@@ -410,10 +410,26 @@ def study(
     if not paths or seeds < 1 or jobs < 1:
         raise ValueError("a study needs at least one config, seeds >= 1 and jobs >= 1")
     out = pathlib.Path(out)
+    # Every config is read and checked (with the overrides) before anything trains, as `trustrl
+    # study` does: a typo fails at once with the key named, not once per seed after other runs.
+    texts = {}
+    for p in paths:
+        try:
+            texts[p] = p.read_text()
+        except OSError as e:
+            raise ValueError(f"cannot read {p}: {e}") from None
+        try:
+            _trustrl.check_config(texts[p], _overrides(overrides))
+        except ValueError as e:
+            raise ValueError(f"{p}: {e}") from None
     grid = [(p, p.stem, s, out / f"{p.stem}-s{s}") for p in paths for s in range(seeds)]
     todo = [g for g in grid if not (reuse and (g[3] / "summary.json").exists())]
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(train, p, seed=s, out=d, overrides=overrides, force=force) for p, _, s, d in todo]
+        futures = [
+            pool.submit(_train_toml, texts[p], name, seed=s, out=d, overrides=overrides, resume=False, force=force,
+                        progress=None)
+            for p, name, s, d in todo
+        ]
         errors = [f"{g[1]} seed {g[2]}: {f.exception()}" for g, f in zip(todo, futures) if f.exception() is not None]
     if errors:
         raise RuntimeError(f"{len(errors)} run(s) failed: " + "; ".join(errors))
@@ -466,12 +482,6 @@ def load_policy(path: Union[str, os.PathLike]) -> Policy:
     return Policy(path)
 
 
-def _vector_entry_point(
-    spec: Union[str, dict], num_envs: int = 1, threads: int = 1, copy: bool = True, **params: float
-):
-    return TrustrlVectorEnv(spec, num_envs, threads, copy, **params)
-
-
 def _register() -> None:
     for env_id, _limit, _description in _trustrl.registered():
         name = f"trustrl/{env_id}"
@@ -480,7 +490,7 @@ def _register() -> None:
             gym.register(
                 id=name,
                 entry_point=TrustrlEnv,
-                vector_entry_point=_vector_entry_point,
+                vector_entry_point=make_vec,
                 kwargs={"spec": env_id},
             )
 

@@ -32,7 +32,7 @@ import sys
 import time
 from typing import Any, Mapping, Optional, Sequence, Union
 
-from . import _toml_value, _train_toml, report
+from . import _overrides, _toml_value, _train_toml, _trustrl, report
 
 
 def _parse_value(text: str) -> Any:
@@ -57,7 +57,8 @@ def variants(stem: str, params: Mapping[str, Sequence[Any]]) -> list[tuple[str, 
             raise ValueError(f"--param {k}: no values")
     out = []
     for values in itertools.product(*(params[k] for k in keys)):
-        label = ",".join(f"{k}={_toml_value(v).strip(chr(34))}" for k, v in zip(keys, values))
+        shown = [_toml_value(v).strip('"') for v in values]  # strings without their TOML quotes
+        label = ",".join(f"{k}={v}" for k, v in zip(keys, shown))
         if "/" in label or os.sep in label:
             raise ValueError(f"--param values become folder names and cannot hold '/': {label}")
         out.append((f"{stem}[{label}]", dict(zip(keys, values))))
@@ -118,9 +119,6 @@ def sweep(
     as a dict with ``table``). ``params`` maps config keys to the values to sweep; ``overrides``
     are set in every trial; ``num_cpus`` sizes a local cluster (default: all cores) and
     ``address`` joins an existing one instead."""
-    import ray
-    from ray import tune
-
     if seeds < 1:
         raise ValueError("seeds must be at least 1")
     path = pathlib.Path(config)
@@ -129,16 +127,28 @@ def sweep(
     except OSError as e:
         raise ValueError(f"cannot read {path}: {e}") from None
     out = pathlib.Path(out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     grid = [
         (name, seed, {**(overrides or {}), **o})
         for name, o in variants(path.stem, params or {})
         for seed in range(seeds)
     ]
+    # Each variant's config is checked before any trial starts (a typo would fail every trial).
+    for name, seed, o in grid[::seeds]:
+        try:
+            _trustrl.check_config(text, _overrides(o))
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+    out.mkdir(parents=True, exist_ok=True)
     specs = [
         {"config": text, "stem": path.stem, "seed": seed, "overrides": o, "dir": str(out / f"{name}-s{seed}")}
         for name, seed, o in grid
     ]
+    # Ray is imported only once the sweep is known to be well formed.
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise RuntimeError('the sweep runs on Ray Tune: pip install "ray[tune]"') from None
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, num_cpus=None if address else num_cpus, include_dashboard=False,

@@ -24,6 +24,13 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
+/// The checked maker of `spec_json` (a config's `[env]` table as JSON, or a bare id), through the
+/// registry `trustrl train` uses.
+fn maker_of(spec_json: &str) -> PyResult<EnvMaker> {
+    let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
+    EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)
+}
+
 /// One environment; `_trustrl.Env(spec_json)`.
 #[pyclass(name = "Env", module = "trustrl._trustrl")]
 struct PyEnv {
@@ -103,9 +110,8 @@ impl PyEnv {
     /// Builds the environment of `spec_json`: a JSON string or object as a config's `[env]`.
     #[new]
     fn new(spec_json: &str) -> PyResult<Self> {
-        let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
-        let (spec, id) = (config.to_string(), config.id.clone());
-        let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
+        let maker = maker_of(spec_json)?;
+        let (spec, id) = (maker.config().to_string(), maker.config().id.clone());
         let env = maker.make().map_err(value_error)?;
         let obs = vec![0.0; env.observation_space().flat_dim()];
         let kind = match env.action_space() {
@@ -401,9 +407,8 @@ impl PyVecEnv {
         if threads == 0 {
             return Err(value_error("threads must be at least 1"));
         }
-        let config: EnvConfig = serde_json::from_str(spec_json).map_err(|e| value_error(format!("env spec: {e}")))?;
-        let spec = config.to_string();
-        let maker = EnvMaker::new(config, Arc::new(trustrl_learn::registry())).map_err(value_error)?;
+        let maker = maker_of(spec_json)?;
+        let spec = maker.config().to_string();
         if matches!(maker.action_space(), Space::MultiDiscrete(_)) {
             return Err(value_error(format!("{spec}: vector environments take discrete or box actions")));
         }
@@ -570,6 +575,13 @@ fn train(
     }
 }
 
+/// Parses `config_toml` with `overrides` (`key=value`) as `trustrl train` would, without training;
+/// `ValueError` names the bad key.
+#[pyfunction]
+fn check_config(config_toml: &str, overrides: Vec<String>) -> PyResult<()> {
+    trustrl_learn::config::TrainConfig::from_toml(config_toml, &overrides).map(|_| ()).map_err(value_error)
+}
+
 /// Writes the study report of finished runs `(config name, seed, run folder)` into `out`, as
 /// `trustrl study` does after training (`trustrl_report::write_study`: study.md, study.json, the
 /// plots); returns study.md's text. `bootstrap_reps=None` takes the CLI's default.
@@ -633,6 +645,7 @@ fn _trustrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(registered, m)?)?;
     m.add_function(wrap_pyfunction!(study_report, m)?)?;
+    m.add_function(wrap_pyfunction!(check_config, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
