@@ -1,8 +1,10 @@
 """Re-measures Stable-Baselines3's wall-clock on this machine with the rl-zoo hyperparameters
-(../shared/reference/sb3-zoo-hyperparameters.md), one torch thread, for comparison with trustrl.
+(../shared/reference/sb3-zoo-hyperparameters.md), one torch thread (or `--threads N`), for comparison with trustrl.
 
     python3 -m venv .venv-sb3 && .venv-sb3/bin/pip install stable-baselines3==2.9.2 gymnasium==1.4.0
-    .venv-sb3/bin/python benches/sb3_reference.py ppo-cartpole dqn-cartpole --seeds 0
+    .venv-sb3/bin/python benches/sb3_reference.py ppo-cartpole dqn-cartpole sac-pendulum --seeds 0
+
+`benches/vs_sb3.py` runs these and trustrl side by side and prints the ratios.
 
 Prints one line per run: wall-clock of `learn` (the training loop only) and the deterministic
 evaluation mean over 10 episodes.
@@ -12,7 +14,7 @@ import time
 
 import gymnasium as gym
 import torch
-from stable_baselines3 import DQN, PPO
+from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 
@@ -35,6 +37,12 @@ RUNS = {
             seed=seed, device="cpu"),
         50_000,
     ),
+    # sac.yml: Pendulum-v1 20k steps, learning_rate 1e-3, SB3's defaults else (256x256, batch 256,
+    # buffer 1M, learning_starts 100, tau 0.005, gamma 0.99, automatic entropy).
+    "sac-pendulum": lambda seed: (
+        SAC("MlpPolicy", "Pendulum-v1", learning_rate=1e-3, seed=seed, device="cpu"),
+        20_000,
+    ),
 }
 
 if __name__ == "__main__":
@@ -50,7 +58,7 @@ if __name__ == "__main__":
             t0 = time.perf_counter()
             model.learn(total_timesteps=steps)
             wall = time.perf_counter() - t0
-            env = gym.make(model.env.envs[0].spec.id if hasattr(model.env, "envs") else "CartPole-v1")
+            env = gym.make(model.env.envs[0].spec.id)
             mean, std = evaluate_policy(model, env, n_eval_episodes=10, deterministic=True)
             print(f"sb3 {name} seed {seed} threads {a.threads}: learn {wall:.1f} s, eval {mean:.1f} +- {std:.1f}",
                   flush=True)

@@ -48,3 +48,30 @@ pub fn relu_default<R: Rng + ?Sized>(
     net.init_default(rng);
     Ok(net)
 }
+
+/// Most threads a learner's `threads` setting takes.
+pub const MAX_THREADS: u64 = 64;
+
+/// The team an update is split over for a learner's `threads` setting (none for 1: everything on
+/// the calling thread). Results do not depend on the choice ([`trustrl_nn::Team`]).
+pub fn team(threads: usize) -> Result<Option<std::sync::Arc<trustrl_nn::Team>>, LearnError> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    trustrl_nn::Team::new(threads).map(Some).map_err(|e| LearnError::Io(format!("cannot start update threads: {e}")))
+}
+
+/// Runs `a` and `b` side by side on `team` (one after the other without one) and returns both
+/// results.
+pub fn join<A, B, RA, RB>(team: Option<&trustrl_nn::Team>, a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    match team {
+        Some(t) => t.join(a, b),
+        None => (a(), b()),
+    }
+}

@@ -38,10 +38,23 @@ pub fn gemm_gflops(n: usize, seconds: f64) -> f64 {
 
 /// Times MSE + Adam updates of an MLP with these sizes and activations for about `seconds`.
 pub fn update_bench(name: &str, sizes: &[usize], acts: &[Activation], batch: usize, seconds: f64) -> UpdateBench {
+    update_bench_on(None, name, sizes, acts, batch, seconds)
+}
+
+/// [`update_bench`] with the products split over `team` (see [`crate::Team`]).
+pub fn update_bench_on(
+    team: Option<&std::sync::Arc<crate::Team>>,
+    name: &str,
+    sizes: &[usize],
+    acts: &[Activation],
+    batch: usize,
+    seconds: f64,
+) -> UpdateBench {
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0);
     let mut net = Mlp::<f32>::new(sizes, acts).expect("valid sizes");
     net.init_default(&mut rng);
     let mut ws = net.workspace(batch);
+    ws.set_team(team.cloned());
     let mut grads = vec![0.0f32; net.num_params()];
     let mut adam = Adam::new(net.num_params(), 1e-4);
     let x: Vec<f32> = (0..batch * sizes[0]).map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5).collect();

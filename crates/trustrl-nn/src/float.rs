@@ -138,6 +138,36 @@ unsafe fn tanh_avx2(x: &mut [f32]) {
     x.iter_mut().for_each(|v| *v = tanh_f32(*v));
 }
 
+/// Runs `f` compiled for AVX-512 or AVX2 where the CPU has them (chosen at run time), so that the
+/// element-wise loops inside vectorize 16 or 8 wide instead of the baseline build's 4. The
+/// arithmetic is unchanged (no operation is fused or reordered), so results are bitwise the same.
+#[inline(always)]
+pub(crate) fn wide<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use crate::gemm::{isa, Isa};
+        match isa() {
+            // SAFETY: the features were detected at run time.
+            Isa::Avx512 => return unsafe { wide_avx512(f) },
+            Isa::Avx2 => return unsafe { wide_avx2(f) },
+            Isa::Generic => {}
+        }
+    }
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn wide_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn wide_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -7,6 +7,7 @@
 //! stride) against rows of B (read in place when contiguous, else packed). Only partial edge blocks
 //! and transposed B are packed, zero-padded, into the caller's scratch.
 
+use crate::team::Team;
 use crate::Float;
 
 /// A read-only matrix view: element `(r, c)` is `data[r * rs + c * cs]`.
@@ -94,13 +95,33 @@ pub fn gemm<T: Float>(
     ldc: usize,
     accumulate: bool,
 ) {
-    gemm_isa(isa(), scratch, m, k, n, a, b, c, ldc, accumulate)
+    gemm_isa(isa(), None, scratch, m, k, n, a, b, c, ldc, accumulate)
+}
+
+/// [`gemm`], with products of at least [`SPLIT_FLOPS`] split over `team`'s threads by panels of
+/// B's columns. Every element of C is computed by the same kernel in the same order as without a
+/// team, so the result is bitwise the same for any thread count.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_on<T: Float>(
+    team: Option<&Team>,
+    scratch: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    ldc: usize,
+    accumulate: bool,
+) {
+    gemm_isa(isa(), team, scratch, m, k, n, a, b, c, ldc, accumulate)
 }
 
 /// [`gemm`] with a chosen kernel family (tests exercise each one the CPU has).
 #[allow(clippy::too_many_arguments)]
 fn gemm_isa<T: Float>(
     isa: Isa,
+    team: Option<&Team>,
     scratch: &mut GemmScratch<T>,
     m: usize,
     k: usize,
@@ -121,7 +142,17 @@ fn gemm_isa<T: Float>(
     // A product with very few columns (an output layer of width 1 or 2, a critic's input gradient)
     // whose A rows are contiguous is a handful of dot products per row: no tile padding, and B's
     // few columns are the only thing packed.
-    if n <= THIN && k >= 16 && a.cs == 1 {
+    // A product with very few rows (acting on one observation) whose B columns are contiguous is
+    // the same thing transposed: Cᵀ = Bᵀ·Aᵀ, a few dot products per row of Bᵀ. Packing B for
+    // the tiled kernel would cost more than the product.
+    let thin_shape = if n <= THIN && k >= 16 && a.cs == 1 {
+        Some((m, n, a, b, ldc, 1))
+    } else if m <= THIN && k >= 16 && b.rs == 1 {
+        Some((n, m, MatRef { data: b.data, rs: b.cs, cs: b.rs }, MatRef { data: a.data, rs: a.cs, cs: a.rs }, 1, ldc))
+    } else {
+        None
+    };
+    if let Some((m, n, a, b, rsc, csc)) = thin_shape {
         #[cfg(target_arch = "x86_64")]
         if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
             // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
@@ -130,10 +161,34 @@ fn gemm_isa<T: Float>(
                 let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
                 let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
                 let c32 = &mut *(c as *mut [T] as *mut [f32]);
-                return thin_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate);
+                return thin_avx2(s32, m, k, n, a32, b32, c32, (rsc, csc), accumulate);
             }
         }
-        return thin(scratch, m, k, n, a, b, c, ldc, accumulate);
+        return thin(scratch, m, k, n, a, b, c, (rsc, csc), accumulate);
+    }
+    // A product with very few rows whose B rows are contiguous (an output layer's weight
+    // gradient), or very few columns whose A columns are (a 4-input first layer's), is a few
+    // accumulated row updates; the tiled kernel would pad it to a whole tile.
+    let axpy_shape = if m <= THIN && b.cs == 1 {
+        Some((m, n, a, b, ldc, 1))
+    } else if n <= THIN && a.rs == 1 {
+        Some((n, m, MatRef { data: b.data, rs: b.cs, cs: b.rs }, MatRef { data: a.data, rs: a.cs, cs: a.rs }, 1, ldc))
+    } else {
+        None
+    };
+    if let Some((m, n, a, b, rsc, csc)) = axpy_shape {
+        #[cfg(target_arch = "x86_64")]
+        if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
+            // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
+            unsafe {
+                let s32 = &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>);
+                let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
+                let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
+                let c32 = &mut *(c as *mut [T] as *mut [f32]);
+                return rows_axpy_fma(s32, m, k, n, a32, b32, c32, (rsc, csc), accumulate);
+            }
+        }
+        return rows_axpy(scratch, m, k, n, a, b, c, (rsc, csc), accumulate);
     }
     // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
     // width 1 or 2) computing Cᵀ = Bᵀ·Aᵀ wastes far less.
@@ -147,27 +202,80 @@ fn gemm_isa<T: Float>(
         (m, n, a, b, ldc, 1)
     };
     let ldc = rsc;
+    let cp = c.as_mut_ptr();
     #[cfg(target_arch = "x86_64")]
-    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
         // SAFETY: T is f32 (checked above), so these casts are identities.
         let (s32, a32, b32, c32) = unsafe {
             (
                 &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>),
                 MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs },
                 MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs },
-                &mut *(c as *mut [T] as *mut [f32]),
+                SyncPtr(cp as *mut f32),
             )
         };
-        match isa {
+        // One product of columns [j0, j0 + n) of B and C, on scratch `s`.
+        // The block of rows [i0, i0 + m) × columns [j0, j0 + n) of C, on scratch `s`.
+        let part = |s: &mut GemmScratch<f32>, i0: usize, m: usize, j0: usize, n: usize| {
+            let a = MatRef { data: &a32.data[i0 * a32.rs..], rs: a32.rs, cs: a32.cs };
+            let b = MatRef { data: &b32.data[j0 * b32.cs..], rs: b32.rs, cs: b32.cs };
             // SAFETY: the features were detected at run time (`isa` comes from `isa()` or a test
-            // that checked it).
-            Isa::Avx512 => unsafe { return driver_avx512(s32, m, k, n, a32, b32, c32, ldc, accumulate, csc) },
-            Isa::Avx2 => unsafe { return driver_avx2(s32, m, k, n, a32, b32, c32, ldc, accumulate, csc) },
-            Isa::Generic => {}
+            // that checked it); C's extent was checked above.
+            unsafe {
+                let c = c32.get().add(i0 * ldc + j0 * csc);
+                match isa {
+                    Isa::Avx512 => driver_avx512(s, m, k, n, a, b, c, ldc, accumulate, csc),
+                    _ => driver_avx2(s, m, k, n, a, b, c, ldc, accumulate, csc),
+                }
+            }
+        };
+        // Threads take whole tiles (computed as without a team) in blocks that are contiguous in
+        // memory: rows of C when its rows are contiguous, else columns (rows of the caller's C).
+        // Interleaved blocks would share a cache line per row, written by both threads.
+        let (mp, np) = (m.div_ceil(mr), n.div_ceil(nr));
+        let blocks = if csc == 1 { mp } else { np };
+        if let Some(team) = team.filter(|t| t.threads() > 1 && blocks > 1 && 2 * m * k * n >= SPLIT_FLOPS) {
+            let parts = team.threads().min(blocks);
+            team.run(&|p| {
+                if p < parts {
+                    let (q0, q1) = (blocks * p / parts, blocks * (p + 1) / parts);
+                    let mut s = team.scratch(p);
+                    if csc == 1 {
+                        let (i0, i1) = (q0 * mr, (q1 * mr).min(m));
+                        part(&mut s, i0, i1 - i0, 0, n);
+                    } else {
+                        let (j0, j1) = (q0 * nr, (q1 * nr).min(n));
+                        part(&mut s, 0, m, j0, j1 - j0);
+                    }
+                }
+            });
+        } else {
+            part(s32, 0, m, 0, n);
         }
+        return;
     }
-    driver::<T, 4, 8>(scratch, m, k, n, a, b, c, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
+    driver::<T, 4, 8>(scratch, m, k, n, a, b, cp, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
 }
+
+/// C's base pointer, shared by the threads of a split product (they write disjoint elements).
+#[derive(Clone, Copy)]
+struct SyncPtr(*mut f32);
+// SAFETY: see above; the pointer outlives the split (`Team::run` returns after every part).
+unsafe impl Sync for SyncPtr {}
+unsafe impl Send for SyncPtr {}
+
+impl SyncPtr {
+    // A method, so that closures capture the whole (Sync) wrapper, not its raw field.
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// Products of at least this many FLOPs (4.2M: a 64 × 256 × 256 product, about 40 µs on one
+/// core) are split over a [`Team`]. Handing a part over costs under a microsecond, but the threads
+/// then read what the other wrote, and moving those cache lines between cores costs more than
+/// splitting saves on smaller products (a 64-wide network's update runs slower on two threads).
+pub const SPLIT_FLOPS: usize = 1 << 22;
 
 /// Widest product [`gemm`] computes as dot products (see `thin`).
 const THIN: usize = 4;
@@ -186,7 +294,8 @@ fn gather_columns<T: Float>(s: &mut GemmScratch<T>, k: usize, n: usize, b: &MatR
 }
 
 /// `C = A·B` for `n ≤ THIN` columns and contiguous A rows: each B column is gathered once, then
-/// every entry is a dot product of an A row with it (two 16-lane accumulators).
+/// every entry is a dot product of an A row with it (two 16-lane accumulators). Entry `(r, j)` goes
+/// to `c[r·rsc + j·csc]`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn thin<T: Float>(
@@ -197,7 +306,7 @@ fn thin<T: Float>(
     a: MatRef<'_, T>,
     b: MatRef<'_, T>,
     c: &mut [T],
-    ldc: usize,
+    (rsc, csc): (usize, usize),
     accumulate: bool,
 ) {
     gather_columns(s, k, n, &b);
@@ -220,7 +329,7 @@ fn thin<T: Float>(
             for (&x, &y) in row[split..].iter().zip(&col[split..]) {
                 dot = x.mul_add(y, dot);
             }
-            let dst = &mut c[r * ldc + j];
+            let dst = &mut c[r * rsc + j * csc];
             *dst = if accumulate { *dst + dot } else { dot };
         }
     }
@@ -239,7 +348,7 @@ unsafe fn thin_avx2(
     a: MatRef<'_, f32>,
     b: MatRef<'_, f32>,
     c: &mut [f32],
-    ldc: usize,
+    (rsc, csc): (usize, usize),
     accumulate: bool,
 ) {
     use std::arch::x86_64::*;
@@ -274,11 +383,185 @@ unsafe fn thin_avx2(
                 for (&x, &y) in a.data[base[i] + split..base[i] + k].iter().zip(&col[split..]) {
                     dot = x.mul_add(y, dot);
                 }
-                let dst = &mut c[(r + i) * ldc + j];
+                let dst = &mut c[(r + i) * rsc + j * csc];
                 *dst = if accumulate { *dst + dot } else { dot };
             }
         }
         r += rows;
+    }
+}
+
+/// `C = A·B` for few rows `m` and contiguous B rows: each C row is accumulated as
+/// `Σ_p A(r, p)·B(p, ·)`, one fused multiply-add per element in increasing `p`: the same operations
+/// in the same order as the tiled kernel, so the values are the same too. Entry `(r, j)` goes to
+/// `c[r·rsc + j·csc]`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rows_axpy<T: Float>(
+    s: &mut GemmScratch<T>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    rc: (usize, usize),
+    accumulate: bool,
+) {
+    // The row count is a constant inside, so that the accumulators stay in registers.
+    match m {
+        1 => rows_block::<T, 1>(s, k, n, a, b, c, rc, accumulate),
+        2 => rows_block::<T, 2>(s, k, n, a, b, c, rc, accumulate),
+        3 => rows_block::<T, 3>(s, k, n, a, b, c, rc, accumulate),
+        _ => {
+            for r0 in (0..m).step_by(4) {
+                let a = MatRef { data: &a.data[r0 * a.rs..], rs: a.rs, cs: a.cs };
+                let rows = (m - r0).min(4);
+                let c = &mut c[r0 * rc.0..];
+                match rows {
+                    1 => rows_block::<T, 1>(s, k, n, a, b, c, rc, accumulate),
+                    2 => rows_block::<T, 2>(s, k, n, a, b, c, rc, accumulate),
+                    3 => rows_block::<T, 3>(s, k, n, a, b, c, rc, accumulate),
+                    _ => rows_block::<T, 4>(s, k, n, a, b, c, rc, accumulate),
+                }
+            }
+        }
+    }
+}
+
+/// [`rows_axpy`] for exactly `R` rows: columns in blocks of 16 held in registers over all of k.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rows_block<T: Float, const R: usize>(
+    _s: &mut GemmScratch<T>,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    c: &mut [T],
+    (rsc, csc): (usize, usize),
+    accumulate: bool,
+) {
+    const CB: usize = 16;
+    let mut put = |r: usize, j: usize, v: T| {
+        let dst = &mut c[r * rsc + j * csc];
+        *dst = if accumulate { *dst + v } else { v };
+    };
+    let full = n / CB * CB;
+    for jb in (0..full).step_by(CB) {
+        let mut acc = [[T::ZERO; CB]; R];
+        for p in 0..k {
+            let row: &[T; CB] = b.data[p * b.rs + jb..p * b.rs + jb + CB].try_into().expect("16 values");
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let x = a.data[r * a.rs + p * a.cs];
+                for (y, &v) in acc_r.iter_mut().zip(row) {
+                    *y = x.mul_add(v, *y);
+                }
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            for (t, &v) in acc_r.iter().enumerate() {
+                put(r, jb + t, v);
+            }
+        }
+    }
+    for j in full..n {
+        for r in 0..R {
+            let mut y = T::ZERO;
+            for p in 0..k {
+                y = a.data[r * a.rs + p * a.cs].mul_add(b.data[p * b.rs + j], y);
+            }
+            put(r, j, y);
+        }
+    }
+}
+
+/// [`rows_axpy`] for f32 with AVX2 + FMA: `R ≤ 4` rows × 16 columns of accumulators in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rows_axpy_fma(
+    _s: &mut GemmScratch<f32>,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    c: &mut [f32],
+    rc: (usize, usize),
+    accumulate: bool,
+) {
+    for r0 in (0..m).step_by(4) {
+        let a = MatRef { data: &a.data[r0 * a.rs..], rs: a.rs, cs: a.cs };
+        let c = &mut c[r0 * rc.0..];
+        match (m - r0).min(4) {
+            1 => rows_avx2::<1>(k, n, a, b, c, rc, accumulate),
+            2 => rows_avx2::<2>(k, n, a, b, c, rc, accumulate),
+            3 => rows_avx2::<3>(k, n, a, b, c, rc, accumulate),
+            _ => rows_avx2::<4>(k, n, a, b, c, rc, accumulate),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rows_avx2<const R: usize>(
+    k: usize,
+    n: usize,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    c: &mut [f32],
+    (rsc, csc): (usize, usize),
+    accumulate: bool,
+) {
+    use std::arch::x86_64::*;
+    if k == 0 {
+        for r in 0..R {
+            for j in 0..n {
+                if !accumulate {
+                    c[r * rsc + j * csc] = 0.0;
+                }
+            }
+        }
+        return;
+    }
+    assert!((R - 1) * a.rs + (k - 1) * a.cs < a.data.len() && (k - 1) * b.rs + n <= b.data.len());
+    let (pa, pb) = (a.data.as_ptr(), b.data.as_ptr());
+    let mut put = |r: usize, j: usize, v: f32| {
+        let dst = &mut c[r * rsc + j * csc];
+        *dst = if accumulate { *dst + v } else { v };
+    };
+    let full = n / 16 * 16;
+    for jb in (0..full).step_by(16) {
+        let mut acc = [[_mm256_setzero_ps(); 2]; R];
+        for p in 0..k {
+            // SAFETY: inside the views (asserted above).
+            let bp = pb.add(p * b.rs + jb);
+            let (b0, b1) = (_mm256_loadu_ps(bp), _mm256_loadu_ps(bp.add(8)));
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let x = _mm256_set1_ps(*pa.add(r * a.rs + p * a.cs));
+                acc_r[0] = _mm256_fmadd_ps(x, b0, acc_r[0]);
+                acc_r[1] = _mm256_fmadd_ps(x, b1, acc_r[1]);
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            let mut t = [0.0f32; 16];
+            _mm256_storeu_ps(t.as_mut_ptr(), acc_r[0]);
+            _mm256_storeu_ps(t.as_mut_ptr().add(8), acc_r[1]);
+            for (i, &v) in t.iter().enumerate() {
+                put(r, jb + i, v);
+            }
+        }
+    }
+    for j in full..n {
+        for r in 0..R {
+            let mut y = 0.0f32;
+            for p in 0..k {
+                y = (*pa.add(r * a.rs + p * a.cs)).mul_add(*pb.add(p * b.rs + j), y);
+            }
+            put(r, j, y);
+        }
     }
 }
 
@@ -308,13 +591,13 @@ macro_rules! simd_driver {
             n: usize,
             a: MatRef<'_, f32>,
             b: MatRef<'_, f32>,
-            c: &mut [f32],
+            c: *mut f32,
             ldc: usize,
             acc: bool,
             csc: usize,
         ) {
             // SAFETY: this function only runs where its features were detected.
-            driver::<f32, $mr, $nr>(s, m, k, n, a, b, c, ldc, acc, |t| unsafe { $kernel(t) }, csc)
+            driver::<f32, $mr, $nr>(s, m, k, n, a, b, c, ldc, acc, |t, o, l, x| unsafe { $kernel(t, o, l, x) }, csc)
         }
     };
 }
@@ -327,10 +610,114 @@ simd_driver!(driver_avx2, "avx2,fma", 6, 16, kernel_avx2);
 #[inline(always)]
 fn pack<T: Float, const R: usize>(dst: &mut [T], v: &MatRef<'_, T>, r0: usize, rows: usize, c0: usize, cols: usize) {
     let d = v.data;
+    if v.cs == 1 && cols > 0 {
+        // Rows of `v` are contiguous (a transposed B: the forward pass's Wᵀ): read each row once
+        // and scatter it at stride R, over column blocks small enough that the written lines stay
+        // in L1. Element-wise gathers at stride `rs` cost more than the product at batch 64.
+        #[cfg(target_arch = "x86_64")]
+        if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa() != Isa::Generic {
+            // SAFETY: T is f32, so the casts are identities; AVX2 was detected.
+            unsafe {
+                let d32 = &*(d as *const [T] as *const [f32]);
+                let dst32 = &mut *(dst as *mut [T] as *mut [f32]);
+                return pack_rows_avx2(dst32, R, d32, v.rs, r0, rows, c0, cols);
+            }
+        }
+        const BLOCK: usize = 64;
+        let dst = &mut dst[..cols * R];
+        for jb in (0..cols).step_by(BLOCK) {
+            let w = BLOCK.min(cols - jb);
+            let out = &mut dst[jb * R..(jb + w) * R];
+            for i in 0..R {
+                if i < rows {
+                    let src = &d[(r0 + i) * v.rs + c0 + jb..][..w];
+                    for (o, &x) in out.chunks_exact_mut(R).zip(src) {
+                        o[i] = x;
+                    }
+                } else {
+                    out.chunks_exact_mut(R).for_each(|o| o[i] = T::ZERO);
+                }
+            }
+        }
+        return;
+    }
     for (j, group) in dst.chunks_exact_mut(R).take(cols).enumerate() {
         let base = (c0 + j) * v.cs + r0 * v.rs;
         for (i, x) in group.iter_mut().enumerate() {
             *x = if i < rows { d[base + i * v.rs] } else { T::ZERO };
+        }
+    }
+}
+
+/// The contiguous-rows case of [`pack`] for f32: 8 × 8 blocks transposed in registers (rows of
+/// `v` are read as vectors, columns written as vectors), the ragged edges one value at a time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pack_rows_avx2(
+    dst: &mut [f32],
+    r: usize,
+    d: &[f32],
+    rs: usize,
+    r0: usize,
+    rows: usize,
+    c0: usize,
+    cols: usize,
+) {
+    use std::arch::x86_64::*;
+    let dst = &mut dst[..cols * r];
+    // Rows beyond `rows` are zero padding.
+    if rows < r {
+        dst.chunks_exact_mut(r).for_each(|o| o[rows..].fill(0.0));
+    }
+    let (full_i, full_j) = (rows / 8 * 8, cols / 8 * 8);
+    assert!(rows == 0 || (r0 + rows - 1) * rs + c0 + cols <= d.len());
+    let (src, out) = (d.as_ptr(), dst.as_mut_ptr());
+    for i in (0..full_i).step_by(8) {
+        let row = |k: usize, j: usize| src.add((r0 + i + k) * rs + c0 + j);
+        for j in (0..full_j).step_by(8) {
+            // SAFETY: rows i..i+8 and columns j..j+8 are inside `d` (asserted) and `dst`.
+            let x: [__m256; 8] = std::array::from_fn(|k| _mm256_loadu_ps(row(k, j)));
+            let t0 = _mm256_unpacklo_ps(x[0], x[1]);
+            let t1 = _mm256_unpackhi_ps(x[0], x[1]);
+            let t2 = _mm256_unpacklo_ps(x[2], x[3]);
+            let t3 = _mm256_unpackhi_ps(x[2], x[3]);
+            let t4 = _mm256_unpacklo_ps(x[4], x[5]);
+            let t5 = _mm256_unpackhi_ps(x[4], x[5]);
+            let t6 = _mm256_unpacklo_ps(x[6], x[7]);
+            let t7 = _mm256_unpackhi_ps(x[6], x[7]);
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let col = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (k, c) in col.iter().enumerate() {
+                _mm256_storeu_ps(out.add((j + k) * r + i), *c);
+            }
+        }
+        for j in full_j..cols {
+            for k in 0..8 {
+                dst[j * r + i + k] = *row(k, j);
+            }
+        }
+    }
+    for i in full_i..rows {
+        let line = &d[(r0 + i) * rs + c0..][..cols];
+        for (j, &x) in line.iter().enumerate() {
+            dst[j * r + i] = x;
         }
     }
 }
@@ -355,18 +742,21 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     n: usize,
     a: MatRef<'_, T>,
     b: MatRef<'_, T>,
-    c: &mut [T],
+    c: *mut T,
     ldc: usize,
     accumulate: bool,
-    kernel: impl Fn(&Tile<'_, T>) -> [[T; NR]; MR],
+    kernel: impl Fn(&Tile<'_, T>, *mut T, usize, bool),
     csc: usize,
 ) {
+    // SAFETY (every write through `c` below): the callers check that `(m − 1)·ldc + (n − 1)·csc`
+    // is inside C, and threads splitting one product write disjoint elements.
+    let at = |r: usize, j: usize| unsafe { &mut *c.add(r * ldc + j * csc) };
     if k == 0 {
         // An empty sum: C = 0 (or unchanged when accumulating).
         if !accumulate {
             for r in 0..m {
                 for j in 0..n {
-                    c[r * ldc + j * csc] = T::ZERO;
+                    *at(r, j) = T::ZERO;
                 }
             }
         }
@@ -402,49 +792,53 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
             let cols = NR.min(n - q * NR);
             let (b_pan, ldb): (&[T], usize) =
                 if b_direct(q) { (&b.data[q * NR..], b.rs) } else { (&s.bpack[q * k * NR..(q + 1) * k * NR], NR) };
-            let tile = kernel(&Tile { k, a: a_blk, a_rs, a_cs, b: b_pan, ldb });
+            let t = Tile { k, a: a_blk, a_rs, a_cs, b: b_pan, ldb };
+            if csc == 1 && rows == MR && cols == NR {
+                // A full tile goes straight into C.
+                kernel(&t, at(ib * MR, q * NR), ldc, accumulate);
+                continue;
+            }
+            let mut tile = [[T::ZERO; NR]; MR];
+            kernel(&t, tile.as_mut_ptr() as *mut T, NR, false);
             for (r, tile_row) in tile.iter().enumerate().take(rows) {
-                if csc == 1 {
-                    let crow = &mut c[(ib * MR + r) * ldc + q * NR..][..cols];
-                    if accumulate {
-                        crow.iter_mut().zip(tile_row).for_each(|(c, &t)| *c += t);
-                    } else {
-                        crow.copy_from_slice(&tile_row[..cols]);
-                    }
-                } else {
-                    let base = (ib * MR + r) * ldc + q * NR * csc;
-                    for (j, &t) in tile_row.iter().enumerate().take(cols) {
-                        let x = &mut c[base + j * csc];
-                        *x = if accumulate { *x + t } else { t };
-                    }
+                for (j, &t) in tile_row.iter().enumerate().take(cols) {
+                    let x = at(ib * MR + r, q * NR + j);
+                    *x = if accumulate { *x + t } else { t };
                 }
             }
         }
     }
 }
 
-/// One `MR × NR` tile (portable; used for f64 and CPUs without AVX2).
-fn kernel_generic<T: Float, const MR: usize, const NR: usize>(t: &Tile<'_, T>) -> [[T; NR]; MR] {
-    let mut acc = [[T::ZERO; NR]; MR];
+/// One `MR × NR` tile (portable; used for f64 and CPUs without AVX2), written to `c` (row stride
+/// `ldc`; `MR` rows of `NR` values must be writable there), or added to it when `acc`.
+fn kernel_generic<T: Float, const MR: usize, const NR: usize>(t: &Tile<'_, T>, c: *mut T, ldc: usize, acc: bool) {
+    let mut sum = [[T::ZERO; NR]; MR];
     for p in 0..t.k {
         let bp = &t.b[p * t.ldb..p * t.ldb + NR];
-        for (r, row) in acc.iter_mut().enumerate() {
+        for (r, row) in sum.iter_mut().enumerate() {
             let x = t.a[r * t.a_rs + p * t.a_cs];
             for (c, &y) in row.iter_mut().zip(bp) {
                 *c = x.mul_add(y, *c);
             }
         }
     }
-    acc
+    for (r, row) in sum.iter().enumerate() {
+        // SAFETY: the caller guarantees MR rows of NR writable values at stride ldc.
+        let dst = unsafe { std::slice::from_raw_parts_mut(c.add(r * ldc), NR) };
+        for (d, &v) in dst.iter_mut().zip(row) {
+            *d = if acc { *d + v } else { v };
+        }
+    }
 }
 
 /// An f32 micro-kernel of `MR` rows × two vectors: `2·MR` accumulators, two B loads and `MR`
 /// broadcasts per step of k.
 macro_rules! simd_kernel {
-    ($name:ident, $feature:literal, $mr:literal, $lanes:literal, $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $store:ident) => {
+    ($name:ident, $feature:literal, $mr:literal, $lanes:literal, $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $store:ident) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feature)]
-        unsafe fn $name(t: &Tile<'_, f32>) -> [[f32; 2 * $lanes]; $mr] {
+        unsafe fn $name(t: &Tile<'_, f32>, out: *mut f32, ldc: usize, acc: bool) {
             use std::arch::x86_64::*;
             let (k, rs, cs, ldb) = (t.k, t.a_rs, t.a_cs, t.ldb);
             assert!(k > 0 && t.a.len() > ($mr - 1) * rs + (k - 1) * cs && t.b.len() >= (k - 1) * ldb + 2 * $lanes);
@@ -463,15 +857,19 @@ macro_rules! simd_kernel {
                     }
                 }
             }
-            let mut out = [[0.0f32; 2 * $lanes]; $mr];
-            for (r, row) in out.iter_mut().enumerate() {
-                // SAFETY: each row holds two vectors.
+            for r in 0..$mr {
+                // SAFETY: the caller guarantees $mr rows of two vectors at stride ldc.
                 unsafe {
-                    $store(row.as_mut_ptr(), c[2 * r]);
-                    $store(row.as_mut_ptr().add($lanes), c[2 * r + 1]);
+                    let row = out.add(r * ldc);
+                    if acc {
+                        $store(row, $add($load(row), c[2 * r]));
+                        $store(row.add($lanes), $add($load(row.add($lanes)), c[2 * r + 1]));
+                    } else {
+                        $store(row, c[2 * r]);
+                        $store(row.add($lanes), c[2 * r + 1]);
+                    }
                 }
             }
-            out
         }
     };
 }
@@ -486,6 +884,7 @@ simd_kernel!(
     _mm512_loadu_ps,
     _mm512_set1_ps,
     _mm512_fmadd_ps,
+    _mm512_add_ps,
     _mm512_storeu_ps
 );
 simd_kernel!(
@@ -497,6 +896,7 @@ simd_kernel!(
     _mm256_loadu_ps,
     _mm256_set1_ps,
     _mm256_fmadd_ps,
+    _mm256_add_ps,
     _mm256_storeu_ps
 );
 
@@ -542,7 +942,7 @@ mod tests {
             let bv: Vec<f32> = (0..k * n).map(|i| ((i * 53) % 7) as f32 - 3.0).collect();
             let (a, b) = (MatRef { data: &av[..], rs: k, cs: 1 }, MatRef { data: &bv[..], rs: 1, cs: k });
             let mut c = vec![0.0f32; m * n];
-            gemm_isa(isa, &mut s, m, k, n, a, b, &mut c, n, false);
+            gemm_isa(isa, None, &mut s, m, k, n, a, b, &mut c, n, false);
             for i in 0..m {
                 for j in 0..n {
                     let want: f32 = (0..k).map(|p| av[i * k + p] * bv[j * k + p]).sum();

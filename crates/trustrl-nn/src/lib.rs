@@ -22,11 +22,13 @@ pub mod gemm;
 mod init;
 mod mlp;
 mod optim;
+mod team;
 
 pub use float::Float;
 pub use init::{normal, orthogonal};
 pub use mlp::{Activation, Layer, Mlp, Workspace};
 pub use optim::{clip_grad_norm, grad_norm, hard_update, polyak_update, Adam, Optimizer, RmsProp};
+pub use team::Team;
 
 /// Errors of the engine: shapes that do not fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

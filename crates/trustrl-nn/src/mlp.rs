@@ -4,8 +4,10 @@
 //! Parameters live in one flat vector (layer by layer: weight `[out, in]` row-major, then bias
 //! `[out]`), so optimizers, gradient clipping and target-network updates are loops over slices.
 
-use crate::gemm::{gemm, GemmScratch, MatRef};
+use crate::gemm::{gemm_on, GemmScratch, MatRef};
+use crate::team::Team;
 use crate::{Float, NnError};
+use std::sync::Arc;
 
 /// Element-wise nonlinearity after a dense layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,12 +59,62 @@ pub struct Workspace<T: Float> {
     grad_a: Vec<T>,
     grad_b: Vec<T>,
     gemm: GemmScratch<T>,
+    /// Threads the large products are split over (none: this thread alone).
+    team: Option<Arc<Team>>,
+    /// One GEMM scratch per team thread, for passes split by rows.
+    part_scratch: Vec<GemmScratch<T>>,
+    /// The layers' output buffers, as the threads of a row-split pass see them (refilled per pass).
+    act_ptrs: Vec<Shared<*mut T>>,
+}
+
+/// A pointer shared by the threads of one split pass, each touching its own rows.
+#[derive(Debug, Clone, Copy)]
+struct Shared<P>(P);
+// SAFETY: the threads of a split pass write disjoint rows, and the pass ends (`Team::run`
+// returns) before the buffers are touched otherwise.
+unsafe impl<P> Sync for Shared<P> {}
+unsafe impl<P> Send for Shared<P> {}
+
+impl<P: Copy> Shared<P> {
+    // A method, so that closures capture the whole (Sync) wrapper, not its raw field.
+    fn get(&self) -> P {
+        self.0
+    }
+}
+
+/// Rows `[r0, r1)` of part `p` of `parts` over `batch` rows, in multiples of 8 (so that no part is
+/// small enough to take a different GEMM path than the whole batch would).
+fn part_rows(batch: usize, parts: usize, p: usize) -> (usize, usize) {
+    let blocks = batch / 8;
+    let r0 = blocks * p / parts * 8;
+    let r1 = if p + 1 == parts { batch } else { blocks * (p + 1) / parts * 8 };
+    (r0, r1)
 }
 
 impl<T: Float> Workspace<T> {
     /// Largest batch this workspace holds.
     pub fn capacity(&self) -> usize {
         self.capacity
+    }
+
+    /// Splits this workspace's large products over `team` (or runs them on the calling thread
+    /// with `None`, the default). Results are bitwise the same either way.
+    pub fn set_team(&mut self, team: Option<Arc<Team>>) {
+        let threads = team.as_ref().map_or(0, |t| t.threads());
+        self.part_scratch = (0..threads)
+            .map(|_| {
+                let mut s = self.gemm.clone();
+                s.reserve(self.capacity, self.acts.iter().map(|a| a.len() / self.capacity.max(1)).max().unwrap_or(1));
+                s
+            })
+            .collect();
+        self.act_ptrs = Vec::with_capacity(self.acts.len());
+        self.team = team;
+    }
+
+    /// The team set by [`Workspace::set_team`].
+    pub fn team(&self) -> Option<&Arc<Team>> {
+        self.team.as_ref()
     }
 }
 
@@ -126,6 +178,9 @@ impl<T: Float> Mlp<T> {
             grad_a: vec![T::ZERO; g],
             grad_b: vec![T::ZERO; g],
             gemm: GemmScratch::default(),
+            team: None,
+            part_scratch: Vec::new(),
+            act_ptrs: Vec::new(),
         };
         ws.gemm.reserve(capacity, self.max_width());
         ws
@@ -149,16 +204,51 @@ impl<T: Float> Mlp<T> {
         }
         ws.batch = batch;
         ws.acts[0][..x.len()].copy_from_slice(x);
+        // With a team, a large batch is split by rows and each thread runs every layer on its
+        // rows: rows are independent in a forward pass, and each thread's rows stay in its cache.
+        let team = ws.team.as_deref().filter(|t| {
+            t.threads() > 1 && batch >= 16 && self.forward_flops(batch) >= 2.0 * crate::gemm::SPLIT_FLOPS as f64
+        });
+        if let Some(team) = team {
+            let parts = team.threads().min(batch / 8);
+            ws.act_ptrs.clear();
+            ws.act_ptrs.extend(ws.acts.iter_mut().map(|a| Shared(a.as_mut_ptr())));
+            let (acts, scratch) = (&ws.act_ptrs, Shared(ws.part_scratch.as_mut_ptr()));
+            team.run(&|p| {
+                if p >= parts {
+                    return;
+                }
+                let (r0, r1) = part_rows(batch, parts, p);
+                // SAFETY: part `p` alone uses scratch `p` and rows [r0, r1) of every layer's
+                // buffer (each holds `capacity ≥ batch` rows); `run` returns after every part.
+                let scratch = unsafe { &mut *scratch.get().add(p) };
+                for (l, layer) in self.layers.iter().enumerate() {
+                    let (i, o) = (layer.inputs, layer.outputs);
+                    let input = unsafe { std::slice::from_raw_parts(acts[l].get().add(r0 * i), (r1 - r0) * i) };
+                    let out = unsafe { std::slice::from_raw_parts_mut(acts[l + 1].get().add(r0 * o), (r1 - r0) * o) };
+                    self.dense_forward(layer, input, out, r1 - r0, scratch, None);
+                }
+            });
+            return Ok(&ws.acts[self.layers.len()][..batch * self.output_dim()]);
+        }
         for (l, layer) in self.layers.iter().enumerate() {
             let (head, tail) = ws.acts.split_at_mut(l + 1);
             let input = &head[l][..batch * layer.inputs];
             let out = &mut tail[0][..batch * layer.outputs];
-            self.dense_forward(layer, input, out, batch, &mut ws.gemm);
+            self.dense_forward(layer, input, out, batch, &mut ws.gemm, ws.team.as_deref());
         }
         Ok(&ws.acts[self.layers.len()][..batch * self.output_dim()])
     }
 
-    fn dense_forward(&self, layer: &Layer, input: &[T], out: &mut [T], batch: usize, scratch: &mut GemmScratch<T>) {
+    fn dense_forward(
+        &self,
+        layer: &Layer,
+        input: &[T],
+        out: &mut [T],
+        batch: usize,
+        scratch: &mut GemmScratch<T>,
+        team: Option<&Team>,
+    ) {
         let (i, o) = (layer.inputs, layer.outputs);
         let w = &self.params[layer.weight..layer.weight + i * o];
         let b = &self.params[layer.bias..layer.bias + o];
@@ -168,11 +258,14 @@ impl<T: Float> Mlp<T> {
         // out[batch×o] += input[batch×i] · Wᵀ, W stored [o×i].
         let x = MatRef { data: input, rs: i, cs: 1 };
         let wt = MatRef { data: w, rs: 1, cs: i };
-        gemm(scratch, batch, i, o, x, wt, out, o, true);
+        gemm_on(team, scratch, batch, i, o, x, wt, out, o, true);
         match layer.activation {
             Activation::Identity => {}
             Activation::Tanh => crate::float::tanh_in_place(out),
-            Activation::Relu => out.iter_mut().for_each(|v| *v = v.max(T::ZERO)),
+            Activation::Relu => crate::float::wide(
+                #[inline(always)]
+                || out.iter_mut().for_each(|v| *v = v.max(T::ZERO)),
+            ),
         }
     }
 
@@ -202,7 +295,8 @@ impl<T: Float> Mlp<T> {
         if dx.as_ref().is_some_and(|d| d.len() != batch * self.input_dim()) {
             return Err(NnError::Shape(format!("dx must have {} values", batch * self.input_dim())));
         }
-        let Workspace { acts, grad_a, grad_b, gemm: scratch, .. } = ws;
+        let Workspace { acts, grad_a, grad_b, gemm: scratch, team, .. } = ws;
+        let team = team.as_deref();
         // `cur` holds ∂L/∂(layer output after activation), then in place ∂L/∂(pre-activation).
         let (mut cur, mut next) = (&mut grad_a[..], &mut grad_b[..]);
         cur[..dy.len()].copy_from_slice(dy);
@@ -210,25 +304,34 @@ impl<T: Float> Mlp<T> {
             let (i, o) = (layer.inputs, layer.outputs);
             let out = &acts[l + 1][..batch * o];
             let dz = &mut cur[..batch * o];
-            match layer.activation {
-                Activation::Identity => {}
-                Activation::Tanh => dz.iter_mut().zip(out).for_each(|(g, &a)| *g *= T::ONE - a * a),
-                // A select, not a conditional store: it vectorizes and never mispredicts (a ReLU
-                // mask is a coin flip per unit).
-                Activation::Relu => {
-                    dz.iter_mut().zip(out).for_each(|(g, &a)| *g = if a > T::ZERO { *g } else { T::ZERO })
-                }
-            }
+            crate::float::wide(
+                #[inline(always)]
+                || match layer.activation {
+                    Activation::Identity => {}
+                    Activation::Tanh => dz.iter_mut().zip(out).for_each(|(g, &a)| *g *= T::ONE - a * a),
+                    // A select, not a conditional store: it vectorizes and never mispredicts (a ReLU
+                    // mask is a coin flip per unit).
+                    Activation::Relu => {
+                        dz.iter_mut().zip(out).for_each(|(g, &a)| *g = if a > T::ZERO { *g } else { T::ZERO })
+                    }
+                },
+            );
             let input = &acts[l][..batch * i];
             if let Some(g) = grads.as_deref_mut() {
                 let (gw, gb) = g[layer.weight..layer.bias + o].split_at_mut(i * o);
                 // dW[o×i] = dZᵀ[o×batch] · input[batch×i]
                 let dzt = MatRef { data: &*dz, rs: 1, cs: o };
-                gemm(scratch, o, batch, i, dzt, MatRef { data: input, rs: i, cs: 1 }, gw, i, false);
+                gemm_on(team, scratch, o, batch, i, dzt, MatRef { data: input, rs: i, cs: 1 }, gw, i, false);
                 gb.fill(T::ZERO);
-                for row in dz.chunks_exact(o) {
-                    gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
-                }
+                let dz = &*dz;
+                crate::float::wide(
+                    #[inline(always)]
+                    || {
+                        for row in dz.chunks_exact(o) {
+                            gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
+                        }
+                    },
+                );
             }
             // dInput[batch×i] = dZ[batch×o] · W[o×i]: into `next` for the layer below, or into `dx`.
             let w = &self.params[layer.weight..layer.weight + i * o];
@@ -239,7 +342,8 @@ impl<T: Float> Mlp<T> {
             } else {
                 break;
             };
-            gemm(
+            gemm_on(
+                team,
                 scratch,
                 batch,
                 o,

@@ -48,19 +48,44 @@ impl<T: Float> Adam<T> {
         // would otherwise decay into subnormal numbers, on which sqrt and division run an order of
         // magnitude slower. The update such a moment would make is below 1e-22.
         let tiny = T::from_f64(1e-30);
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            let m1 = b1 * *m + one_b1 * g;
-            let v1 = b2 * *v + one_b2 * g * g;
-            *m = if m1 < tiny && -m1 < tiny { T::ZERO } else { m1 };
-            *v = if v1 < tiny { T::ZERO } else { v1 };
-            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
-        }
+        let (m, v) = (&mut self.m, &mut self.v);
+        crate::float::wide(
+            #[inline(always)]
+            || {
+                for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
+                    let m1 = b1 * *m + one_b1 * g;
+                    let v1 = b2 * *v + one_b2 * g * g;
+                    *m = if m1 < tiny && -m1 < tiny { T::ZERO } else { m1 };
+                    *v = if v1 < tiny { T::ZERO } else { v1 };
+                    *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+                }
+            },
+        )
     }
 }
 
 /// Global L2 norm of `grads`.
 pub fn grad_norm<T: Float>(grads: &[T]) -> f64 {
-    grads.iter().map(|g| g.to_f64() * g.to_f64()).sum::<f64>().sqrt()
+    // Eight partial sums, added in a fixed order: the loop vectorizes and the result does not
+    // depend on anything but the values (one serial sum is bound by the add latency).
+    crate::float::wide(
+        #[inline(always)]
+        || {
+            let mut acc = [0.0f64; 8];
+            let chunks = grads.chunks_exact(8);
+            let rest = chunks.remainder();
+            for ch in chunks {
+                for (a, g) in acc.iter_mut().zip(ch) {
+                    *a += g.to_f64() * g.to_f64();
+                }
+            }
+            for (a, g) in acc.iter_mut().zip(rest) {
+                *a += g.to_f64() * g.to_f64();
+            }
+            let s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+            s.sqrt()
+        },
+    )
 }
 
 /// Scales `grads` so that their global L2 norm is at most `max_norm` (PyTorch's
@@ -70,7 +95,10 @@ pub fn clip_grad_norm<T: Float>(grads: &mut [T], max_norm: f64) -> f64 {
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
         let c = T::from_f64(coef);
-        grads.iter_mut().for_each(|g| *g *= c);
+        crate::float::wide(
+            #[inline(always)]
+            || grads.iter_mut().for_each(|g| *g *= c),
+        );
     }
     norm
 }
@@ -83,7 +111,10 @@ pub fn hard_update<T: Float>(target: &mut [T], source: &[T]) {
 /// `target ← tau·source + (1 − tau)·target` (Polyak averaging).
 pub fn polyak_update<T: Float>(target: &mut [T], source: &[T], tau: f64) {
     let (a, b) = (T::from_f64(tau), T::from_f64(1.0 - tau));
-    target.iter_mut().zip(source).for_each(|(t, &s)| *t = a * s + b * *t);
+    crate::float::wide(
+        #[inline(always)]
+        || target.iter_mut().zip(source).for_each(|(t, &s)| *t = a * s + b * *t),
+    );
 }
 
 /// RMSprop as PyTorch's `torch.optim.RMSprop` (no momentum, not centered): `v ← α·v + (1 − α)·g²`,
@@ -107,11 +138,17 @@ impl<T: Float> RmsProp<T> {
     pub fn step(&mut self, params: &mut [T], grads: &[T]) {
         let (a, one_a) = (T::from_f64(self.alpha), T::from_f64(1.0 - self.alpha));
         let (lr, eps, tiny) = (T::from_f64(self.lr), T::from_f64(self.eps), T::from_f64(1e-30));
-        for ((p, &g), v) in params.iter_mut().zip(grads).zip(&mut self.v) {
-            let v1 = a * *v + one_a * g * g;
-            *v = if v1 < tiny { T::ZERO } else { v1 }; // no subnormals, as in Adam
-            *p -= lr * g / (v.sqrt() + eps);
-        }
+        let v = &mut self.v;
+        crate::float::wide(
+            #[inline(always)]
+            || {
+                for ((p, &g), v) in params.iter_mut().zip(grads).zip(v.iter_mut()) {
+                    let v1 = a * *v + one_a * g * g;
+                    *v = if v1 < tiny { T::ZERO } else { v1 }; // no subnormals, as in Adam
+                    *p -= lr * g / (v.sqrt() + eps);
+                }
+            },
+        )
     }
 }
 

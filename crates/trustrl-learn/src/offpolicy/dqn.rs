@@ -64,6 +64,9 @@ pub struct DqnConfig {
     /// Hidden widths of the Q-network (ReLU), capped as [`crate::onpolicy::ppo::PpoConfig::hidden`];
     /// default [64, 64].
     pub hidden: Vec<usize>,
+    /// Threads a gradient step's large products are split over (the caller included), in
+    /// [1, 64]; default 2. Results are bitwise the same for every value.
+    pub threads: usize,
 }
 
 impl Default for DqnConfig {
@@ -85,6 +88,7 @@ impl Default for DqnConfig {
             max_grad_norm: 10.0,
             double_dqn: false,
             hidden: vec![64, 64],
+            threads: 2,
         }
     }
 }
@@ -105,6 +109,7 @@ impl DqnConfig {
         k.float("exploration_initial_eps", self.exploration_initial_eps, UNIT)?;
         k.float("exploration_final_eps", self.exploration_final_eps, UNIT)?;
         k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
+        k.int("threads", self.threads as u64, 1..=crate::nets::MAX_THREADS)?;
         k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)
     }
 }
@@ -271,11 +276,16 @@ impl DqnRun {
         }
         let stepper = Stepper::new(env, 1, seed)?;
         let obs = stepper.obs().to_vec();
+        let team = crate::nets::team(agent.cfg.threads)?;
+        let with_team = |mut ws: Workspace<f32>| {
+            ws.set_team(team.clone());
+            ws
+        };
         let s = Scratch {
             ws1: agent.q.workspace(1),
-            ws_q: agent.q.workspace(b),
-            ws_t: agent.target.workspace(b),
-            ws_q2: agent.q.workspace(b),
+            ws_q: with_team(agent.q.workspace(b)),
+            ws_t: with_team(agent.target.workspace(b)),
+            ws_q2: with_team(agent.q.workspace(b)),
             mb_obs: vec![0.0; b * d],
             mb_next: vec![0.0; b * d],
             mb_act: vec![0.0; b],

@@ -243,7 +243,7 @@ pub(crate) fn nonfinite_actor_critics<'a>(
 }
 
 /// One Q-network `Q(s, a)` with its Polyak target, its Adam and its scratch memory: the unit that
-/// SAC and TD3 keep two of (and DDPG one), and that runs on a thread of its own when `threads = 2`.
+/// SAC and TD3 keep two of (and DDPG one), and that runs on a thread of its own with `threads ≥ 2`.
 pub struct Critic {
     pub net: trustrl_nn::Mlp<f32>,
     pub target: trustrl_nn::Mlp<f32>,
@@ -327,6 +327,11 @@ impl Critic {
         self.net.backward(&mut self.ws, &self.dy[..b], None, Some(&mut self.dq_dx[..x_pi.len()]))?;
         Ok(())
     }
+    /// Splits this critic's large products over `team` (see [`trustrl_nn::Workspace::set_team`]).
+    pub fn set_team(&mut self, team: Option<std::sync::Arc<trustrl_nn::Team>>) {
+        self.ws.set_team(team.clone());
+        self.ws_t.set_team(team);
+    }
     pub fn polyak(&mut self, tau: f64) {
         trustrl_nn::polyak_update(&mut self.target.params, &self.net.params, tau);
     }
@@ -347,25 +352,19 @@ impl Critic {
     }
 }
 
-/// Runs `f` on every critic: with `parallel`, critic 0 on this thread and the others on scoped
-/// threads (each critic's arithmetic is its own, so the result does not depend on the threads).
+/// Runs `f` on every critic: with a team, the first two side by side (each critic's arithmetic is
+/// its own, so the result does not depend on the threads), then any others here.
 pub fn for_each_critic(
     critics: &mut [Critic],
-    parallel: bool,
+    team: Option<&trustrl_nn::Team>,
     f: impl Fn(&mut Critic) -> Result<(), LearnError> + Sync,
 ) -> Result<(), LearnError> {
-    match critics.split_first_mut() {
-        Some((first, rest)) if parallel && !rest.is_empty() => std::thread::scope(|s| {
-            let f = &f;
-            let handles: Vec<_> = rest.iter_mut().map(|c| s.spawn(move || f(c))).collect();
-            let r0 = f(first);
-            let mut r = r0;
-            for h in handles {
-                let ri = h.join().unwrap_or_else(|_| Err(LearnError::Io("a critic thread panicked".into())));
-                r = r.and(ri);
-            }
-            r
-        }),
+    match critics {
+        [first, second, rest @ ..] if team.is_some() => {
+            let (r0, r1) = crate::nets::join(team, || f(first), || f(second));
+            r0.and(r1)?;
+            rest.iter_mut().try_for_each(f)
+        }
         _ => critics.iter_mut().try_for_each(f),
     }
 }

@@ -12,7 +12,8 @@
 //! 5. Polyak update of the target critics.
 //!
 //! Targets bootstrap unless the transition terminated: truncated ones keep `γ·V(s')`. The critics'
-//! work (steps 2–4) runs on two threads when `threads = 2`, deterministically.
+//! work (steps 2–4) runs side by side with `threads ≥ 2`, and the actor's large products are
+//! split over the threads, bitwise as on one.
 //!
 //! # SAC-Lag
 //! [`Sac::with_cost`] adds a cost critic `Q_c` (one network with a Polyak target, trained on
@@ -74,7 +75,9 @@ pub struct SacConfig {
     /// Hidden widths of actor and critics (ReLU), capped as [`crate::onpolicy::ppo::PpoConfig::hidden`];
     /// default [256, 256].
     pub hidden: Vec<usize>,
-    /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
+    /// Threads of an update, the caller included, in [1, 64]; default 2. With two or more, the
+    /// twin critics' work runs side by side and large products (the actor's) are split further.
+    /// Results are bitwise the same for every value.
     pub threads: usize,
     /// Exploration: the policy's noise ε is redrawn every this many steps (and at episode starts), so
     /// that exploration is correlated in time, as SB3's gSDE with `sde_sample_freq` is; at least 1;
@@ -132,7 +135,7 @@ impl SacConfig {
         k.float("ent_coef_init", self.ent_coef_init, POSITIVE)?;
         k.opt_float("target_entropy", self.target_entropy, SIGNED)?;
         k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)?;
-        k.int("threads", self.threads as u64, 1..=2)?;
+        k.int("threads", self.threads as u64, 1..=crate::nets::MAX_THREADS)?;
         k.int("noise_repeat", self.noise_repeat, 1..=u64::MAX)?;
         k.float("cost_penalty", self.cost_penalty, NON_NEGATIVE)
     }
@@ -154,6 +157,8 @@ pub struct Sac {
     pub cost: Option<SacCost>,
     /// The safety critic of the risk-aware variants (`None`: plain SAC).
     pub risk: Option<SacRisk>,
+    /// The threads an update runs on (`None`: this one), from `cfg.threads`.
+    pub(crate) team: Option<std::sync::Arc<trustrl_nn::Team>>,
 }
 
 /// Where [`SacRisk`] enters SAC's losses.
@@ -316,10 +321,15 @@ impl Sac {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
         let actor = crate::nets::relu_default(obs_dim, &cfg.hidden, 2 * act_dim, &mut rng)?;
-        let critics = (0..2)
+        let mut critics = (0..2)
             .map(|_| Critic::new(obs_dim, act_dim, &cfg.hidden, cfg.learning_rate, cfg.batch_size, &mut rng))
             .collect::<Result<Vec<_>, _>>()?;
+        let team = crate::nets::team(cfg.threads)?;
+        for c in &mut critics {
+            c.set_team(team.clone());
+        }
         Ok(Sac {
+            team,
             adam_actor: Adam::new(actor.num_params(), cfg.learning_rate),
             log_alpha: vec![cfg.ent_coef_init.ln() as f32],
             adam_alpha: Adam::new(1, cfg.learning_rate),
@@ -469,9 +479,14 @@ impl SacRun {
             return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
         let sample = SquashedSample::zeros(a);
+        let team = agent.team.clone();
+        let with_team = |mut ws: Workspace<f32>| {
+            ws.set_team(team.clone());
+            ws
+        };
         let s = Scratch {
-            ws_pi: agent.actor.workspace(b),
-            ws_next: agent.actor.workspace(b),
+            ws_pi: with_team(agent.actor.workspace(b)),
+            ws_next: with_team(agent.actor.workspace(b)),
             ws1: agent.actor.workspace(1),
             idx: vec![0; b],
             obs: vec![0.0; b * d],
@@ -680,9 +695,9 @@ impl SacRun {
         critic_input(&s.next, &s.a_next, d, a, &mut s.x_next);
         critic_input(&s.obs, &s.act, d, a, &mut s.x);
         critic_input(&s.obs, &s.a_pi, d, a, &mut s.x_pi);
-        let parallel = c.threads > 1;
+        let team = agent.team.as_deref();
         let x_next = &s.x_next;
-        for_each_critic(&mut agent.critics, parallel, |cr| cr.target_q(x_next))?;
+        for_each_critic(&mut agent.critics, team, |cr| cr.target_q(x_next))?;
         // RCPO: λ·Q_risk(s, a) of the batch's actions comes off the reward; λ's step follows.
         let mut risk_penalty = 0.0f32;
         if let Some(risk) = agent.risk.as_mut().filter(|r| r.mode == RiskUse::TargetPenalty) {
@@ -708,7 +723,7 @@ impl SacRun {
         }
         // 3–4 (critic side). Each critic: its TD step, then Q(s, a_π) and ∂Q/∂a_π for the actor.
         let (x, y, x_pi) = (&s.x, &s.y, &s.x_pi);
-        for_each_critic(&mut agent.critics, parallel, |cr| {
+        for_each_critic(&mut agent.critics, team, |cr| {
             cr.update(x, y, 0.5)?;
             cr.q_and_input_grad(x_pi)
         })?;

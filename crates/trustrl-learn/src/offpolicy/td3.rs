@@ -11,8 +11,8 @@
 //!    the target actor and critics.
 //!
 //! DDPG is `n_critics = 1`, `policy_delay = 1`, no target smoothing ([`DdpgConfig::to_td3`]).
-//! Truncated transitions bootstrap, terminated ones do not. Critics run on two threads when
-//! `threads = 2`.
+//! Truncated transitions bootstrap, terminated ones do not. With `threads ≥ 2` the critics run
+//! side by side and the actor's large products are split over the threads, bitwise as on one.
 
 use crate::collect::Finished;
 use crate::config::{Keys, LEARNING_RATE, MAX_PER_UNIT, NON_NEGATIVE, UNIT, UNIT_POSITIVE};
@@ -60,7 +60,9 @@ pub struct Td3Config {
     /// Hidden widths of actor and critics (ReLU), capped as [`crate::onpolicy::ppo::PpoConfig::hidden`];
     /// default [400, 300].
     pub hidden: Vec<usize>,
-    /// Threads for the critics' work: 1, or 2 (one critic each); default 2.
+    /// Threads of an update, the caller included, in [1, 64]; default 2. With two or more, the
+    /// first two critics' work runs side by side and large products (the actor's) are split
+    /// further. Results are bitwise the same for every value.
     pub threads: usize,
 }
 
@@ -108,7 +110,7 @@ impl Td3Config {
         k.int("n_critics", self.n_critics as u64, 1..=2)?;
         k.float("noise_std", self.noise_std, NON_NEGATIVE)?;
         k.network("hidden", &self.hidden, "batch_size", self.batch_size as u64)?;
-        k.int("threads", self.threads as u64, 1..=2)
+        k.int("threads", self.threads as u64, 1..=crate::nets::MAX_THREADS)
     }
 }
 
@@ -139,6 +141,8 @@ pub struct DdpgConfig {
     /// Hidden widths of actor and critic (ReLU), capped as [`crate::onpolicy::ppo::PpoConfig::hidden`];
     /// default [400, 300].
     pub hidden: Vec<usize>,
+    /// Threads of an update, in [1, 64], as [`Td3Config::threads`]; default 2.
+    pub threads: usize,
 }
 
 impl Default for DdpgConfig {
@@ -156,6 +160,7 @@ impl Default for DdpgConfig {
             noise_type: t.noise_type,
             noise_std: t.noise_std,
             hidden: t.hidden,
+            threads: t.threads,
         }
     }
 }
@@ -185,7 +190,7 @@ impl DdpgConfig {
             noise_type: self.noise_type,
             noise_std: self.noise_std,
             hidden: self.hidden.clone(),
-            threads: 1,
+            threads: self.threads,
         }
     }
 }
@@ -200,6 +205,8 @@ pub struct Td3 {
     pub critics: Vec<Critic>,
     obs_dim: usize,
     act_dim: usize,
+    /// The threads an update runs on (`None`: this one), from `cfg.threads`.
+    pub(crate) team: Option<std::sync::Arc<trustrl_nn::Team>>,
 }
 
 /// Diagnostics of one training phase.
@@ -221,10 +228,15 @@ impl Td3 {
         cfg.validate()?;
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
         let actor = crate::nets::relu_default(obs_dim, &cfg.hidden, act_dim, &mut rng)?;
-        let critics = (0..cfg.n_critics)
+        let mut critics = (0..cfg.n_critics)
             .map(|_| Critic::new(obs_dim, act_dim, &cfg.hidden, cfg.learning_rate, cfg.batch_size, &mut rng))
             .collect::<Result<Vec<_>, _>>()?;
+        let team = crate::nets::team(cfg.threads)?;
+        for c in &mut critics {
+            c.set_team(team.clone());
+        }
         Ok(Td3 {
+            team,
             adam_actor: Adam::new(actor.num_params(), cfg.learning_rate),
             actor_target: actor.clone(),
             actor,
@@ -296,9 +308,14 @@ impl Td3Run {
         if collector.obs_dim() != d || collector.act_dim() != a {
             return Err(LearnError::Config(format!("{}: spaces do not match the agent", env.config())));
         }
+        let team = agent.team.clone();
+        let with_team = |mut ws: Workspace<f32>| {
+            ws.set_team(team.clone());
+            ws
+        };
         let s = Scratch {
-            ws_pi: agent.actor.workspace(b),
-            ws_t: agent.actor.workspace(b),
+            ws_pi: with_team(agent.actor.workspace(b)),
+            ws_t: with_team(agent.actor.workspace(b)),
             ws1: agent.actor.workspace(1),
             idx: vec![0; b],
             obs: vec![0.0; b * d],
@@ -416,9 +433,9 @@ impl Td3Run {
         }
         critic_input(&s.next, &s.a_next, d, a, &mut s.x_next);
         critic_input(&s.obs, &s.act, d, a, &mut s.x);
-        let parallel = c.threads > 1;
+        let team = agent.team.as_deref();
         let x_next = &s.x_next;
-        for_each_critic(&mut agent.critics, parallel, |cr| cr.target_q(x_next))?;
+        for_each_critic(&mut agent.critics, team, |cr| cr.target_q(x_next))?;
         for j in 0..b {
             let q_min = agent.critics.iter().map(|cr| cr.q_next[j]).fold(f32::INFINITY, f32::min);
             let (r, term) = buf.reward_terminated(s.idx[j]);
@@ -426,7 +443,7 @@ impl Td3Run {
         }
         // 3. Critics: (Q_j − y)², summed over critics as SB3.
         let (x, y) = (&s.x, &s.y);
-        for_each_critic(&mut agent.critics, parallel, |cr| cr.update(x, y, 1.0))?;
+        for_each_critic(&mut agent.critics, team, |cr| cr.update(x, y, 1.0))?;
         stats.critic_loss += agent.critics.iter().map(|cr| cr.loss).sum::<f64>();
         if !self.updates.is_multiple_of(c.policy_delay as u64) {
             return Ok(false);

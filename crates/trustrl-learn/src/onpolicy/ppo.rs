@@ -121,6 +121,10 @@ pub struct PpoConfig {
     /// deviation as well as centring them, so that λ weighs cost against reward in like units;
     /// default false (OmniSafe centres `A_c` only).
     pub standardize_cost_advantage: bool,
+    /// Threads of an update, the caller included, in [1, 64]; default 2. With two or more, the
+    /// actor's and the critic's forward, backward and optimizer steps run side by side, and large
+    /// products are split further. Results are bitwise the same for every value.
+    pub threads: usize,
 }
 
 impl Default for PpoConfig {
@@ -151,6 +155,7 @@ impl Default for PpoConfig {
             normalize_clip: 10.0,
             log_std_init: 0.0,
             standardize_cost_advantage: false,
+            threads: 2,
         }
     }
 }
@@ -173,6 +178,7 @@ impl PpoConfig {
         k.float("vf_coef", self.vf_coef, NON_NEGATIVE)?;
         k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
         k.opt_float("target_kl", self.target_kl, POSITIVE)?;
+        k.int("threads", self.threads as u64, 1..=crate::nets::MAX_THREADS)?;
         // The workspaces hold max(n_envs, batch_size) rows.
         k.network("hidden", &self.hidden, "batch_size", self.batch_size.max(self.n_envs) as u64)?;
         k.float("rmsprop_alpha", self.rmsprop_alpha, SMOOTHING)?;
@@ -215,6 +221,8 @@ pub struct A2cConfig {
     /// Hidden widths of actor and critic (tanh), capped as [`PpoConfig::hidden`] (the batch is the
     /// whole rollout); default [64, 64].
     pub hidden: Vec<usize>,
+    /// Threads of an update, in [1, 64], as [`PpoConfig::threads`]; default 2.
+    pub threads: usize,
 }
 
 impl Default for A2cConfig {
@@ -233,6 +241,7 @@ impl Default for A2cConfig {
             rms_prop_eps: 1e-5,
             normalize_advantage: false,
             hidden: vec![64, 64],
+            threads: 2,
         }
     }
 }
@@ -250,6 +259,7 @@ impl A2cConfig {
         k.float("vf_coef", self.vf_coef, NON_NEGATIVE)?;
         k.float("max_grad_norm", self.max_grad_norm, POSITIVE)?;
         k.float("rms_prop_eps", self.rms_prop_eps, POSITIVE)?;
+        k.int("threads", self.threads as u64, 1..=crate::nets::MAX_THREADS)?;
         k.network("hidden", &self.hidden, "n_steps", m)
     }
 
@@ -283,6 +293,7 @@ impl A2cConfig {
             normalize_clip: 10.0,
             log_std_init: 0.0,
             standardize_cost_advantage: false,
+            threads: self.threads,
         }
     }
 }
@@ -354,6 +365,8 @@ pub struct Ppo {
     pub obs_norm: Option<ObsNormStats>,
     /// Cost critic and multiplier of a constrained learner (`None`: plain PPO).
     pub cost: Option<CostPart>,
+    /// The threads an update runs on (`None`: this one), from `cfg.threads`.
+    team: Option<std::sync::Arc<trustrl_nn::Team>>,
 }
 
 /// The state-independent log-std of a continuous PPO policy, its optimizer, and the action bounds
@@ -408,7 +421,21 @@ impl Ppo {
             epsilon: 1e-8,
             clip: Some(cfg.normalize_clip),
         });
-        Ok(Ppo { cfg, actor, critic, opt_actor, opt_critic, obs_dim, n_actions, gaussian, rng, obs_norm, cost: None })
+        let team = crate::nets::team(cfg.threads)?;
+        Ok(Ppo {
+            cfg,
+            actor,
+            critic,
+            opt_actor,
+            opt_critic,
+            obs_dim,
+            n_actions,
+            gaussian,
+            rng,
+            obs_norm,
+            cost: None,
+            team,
+        })
     }
 
     /// Makes this a constrained learner: adds a cost critic (initialized from its own stream of
@@ -548,77 +575,98 @@ impl Ppo {
                     let std = var.sqrt() + 1e-8;
                     mb_adv[..bs].iter_mut().for_each(|a| *a = (*a - mean) / std);
                 }
-                // Policy: clipped surrogate and entropy.
-                let logits = self.actor.forward(ws_a, &mb_obs[..bs * d])?;
-                dlogits[..bs * na].fill(0.0);
-                g_log_std.fill(0.0);
-                let (mut pg, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-                for (j, &k) in chunk.iter().enumerate() {
-                    let out = &logits[j * na..(j + 1) * na];
-                    let logp = match &self.gaussian {
-                        None => {
-                            Categorical::masked_log_probs(out, masks[k], &mut lp);
-                            lp[actions[k] as usize]
-                        }
-                        Some(g) => DiagGaussian::log_prob(out, &g.log_std, &actions[k * aw..(k + 1) * aw]),
-                    };
-                    let log_ratio = logp - logp_old[k];
-                    let ratio = log_ratio.exp();
-                    let a = mb_adv[j];
-                    let (l1, l2) = (-a * ratio, -a * ratio.clamp(1.0 - clip, 1.0 + clip));
-                    pg += l1.max(l2) as f64;
-                    // The unclipped term is active unless clipping binds.
-                    let active = l1 >= l2 || (1.0 - clip..=1.0 + clip).contains(&ratio);
-                    let coef_logp = if active { -a * ratio / bs as f32 } else { 0.0 };
-                    kl += ((ratio - 1.0) - log_ratio) as f64;
-                    clipped += f64::from(u8::from((ratio - 1.0).abs() > clip));
-                    // loss = pg − ent_coef·H  ⇒ ∂loss/∂z = coef_logp·∂logp/∂z − ent_coef/bs·∂H/∂z
-                    let coef_ent = -(c.ent_coef as f32) / bs as f32;
-                    let dz = &mut dlogits[j * na..(j + 1) * na];
-                    match &self.gaussian {
-                        None => {
-                            ent += Categorical::entropy(&lp) as f64;
-                            Categorical::backward(&lp, actions[k] as usize, coef_logp, coef_ent, dz);
-                        }
-                        Some(g) => {
-                            ent += DiagGaussian::entropy(&g.log_std) as f64;
-                            let a = &actions[k * aw..(k + 1) * aw];
-                            DiagGaussian::backward(out, &g.log_std, a, coef_logp, coef_ent, dz, &mut g_log_std);
+                // The actor's and the critic's halves are independent until the joint gradient
+                // norm: with a team they run side by side (each network's arithmetic is its own,
+                // so the results do not depend on it).
+                let mb = &mb_obs[..bs * d];
+                let (actor, critic, gaussian) = (&self.actor, &self.critic, &self.gaussian);
+                let policy_half = || -> Result<_, LearnError> {
+                    // Policy: clipped surrogate and entropy.
+                    let logits = actor.forward(ws_a, mb)?;
+                    dlogits[..bs * na].fill(0.0);
+                    g_log_std.fill(0.0);
+                    let (mut pg, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+                    for (j, &k) in chunk.iter().enumerate() {
+                        let out = &logits[j * na..(j + 1) * na];
+                        let logp = match gaussian {
+                            None => {
+                                Categorical::masked_log_probs(out, masks[k], &mut lp);
+                                lp[actions[k] as usize]
+                            }
+                            Some(g) => DiagGaussian::log_prob(out, &g.log_std, &actions[k * aw..(k + 1) * aw]),
+                        };
+                        let log_ratio = logp - logp_old[k];
+                        let ratio = log_ratio.exp();
+                        let a = mb_adv[j];
+                        let (l1, l2) = (-a * ratio, -a * ratio.clamp(1.0 - clip, 1.0 + clip));
+                        pg += l1.max(l2) as f64;
+                        // The unclipped term is active unless clipping binds.
+                        let active = l1 >= l2 || (1.0 - clip..=1.0 + clip).contains(&ratio);
+                        let coef_logp = if active { -a * ratio / bs as f32 } else { 0.0 };
+                        kl += ((ratio - 1.0) - log_ratio) as f64;
+                        clipped += f64::from(u8::from((ratio - 1.0).abs() > clip));
+                        // loss = pg − ent_coef·H  ⇒ ∂loss/∂z = coef_logp·∂logp/∂z − ent_coef/bs·∂H/∂z
+                        let coef_ent = -(c.ent_coef as f32) / bs as f32;
+                        let dz = &mut dlogits[j * na..(j + 1) * na];
+                        match gaussian {
+                            None => {
+                                ent += Categorical::entropy(&lp) as f64;
+                                Categorical::backward(&lp, actions[k] as usize, coef_logp, coef_ent, dz);
+                            }
+                            Some(g) => {
+                                ent += DiagGaussian::entropy(&g.log_std) as f64;
+                                let a = &actions[k * aw..(k + 1) * aw];
+                                DiagGaussian::backward(out, &g.log_std, a, coef_logp, coef_ent, dz, &mut g_log_std);
+                            }
                         }
                     }
-                }
-                self.actor.backward(ws_a, &dlogits[..bs * na], Some(&mut g_actor), None)?;
-                // Value: MSE to the returns, optionally clipped around the old values.
-                let v = self.critic.forward(ws_c, &mb_obs[..bs * d])?;
-                let mut vloss = 0.0f64;
-                for (j, &k) in chunk.iter().enumerate() {
-                    let (vp, r) = match c.clip_range_vf {
-                        Some(cv) => {
-                            let cv = cv as f32;
-                            (values_old[k] + (v[j] - values_old[k]).clamp(-cv, cv), ret[k])
-                        }
-                        None => (v[j], ret[k]),
-                    };
-                    vloss += ((vp - r) as f64).powi(2);
-                    let inside = c.clip_range_vf.is_none_or(|cv| (v[j] - values_old[k]).abs() <= cv as f32);
-                    dv[j] = if inside { c.vf_coef as f32 * 2.0 * (vp - r) / bs as f32 } else { 0.0 };
-                }
-                self.critic.backward(ws_c, &dv[..bs], Some(&mut g_critic), None)?;
+                    actor.backward(ws_a, &dlogits[..bs * na], Some(&mut g_actor), None)?;
+                    let norms = (trustrl_nn::grad_norm(&g_actor), trustrl_nn::grad_norm(&g_log_std));
+                    Ok((pg, ent, kl, clipped, norms))
+                };
+                let value_half = || -> Result<_, LearnError> {
+                    // Value: MSE to the returns, optionally clipped around the old values.
+                    let v = critic.forward(ws_c, mb)?;
+                    let mut vloss = 0.0f64;
+                    for (j, &k) in chunk.iter().enumerate() {
+                        let (vp, r) = match c.clip_range_vf {
+                            Some(cv) => {
+                                let cv = cv as f32;
+                                (values_old[k] + (v[j] - values_old[k]).clamp(-cv, cv), ret[k])
+                            }
+                            None => (v[j], ret[k]),
+                        };
+                        vloss += ((vp - r) as f64).powi(2);
+                        let inside = c.clip_range_vf.is_none_or(|cv| (v[j] - values_old[k]).abs() <= cv as f32);
+                        dv[j] = if inside { c.vf_coef as f32 * 2.0 * (vp - r) / bs as f32 } else { 0.0 };
+                    }
+                    critic.backward(ws_c, &dv[..bs], Some(&mut g_critic), None)?;
+                    Ok((vloss, trustrl_nn::grad_norm(&g_critic)))
+                };
+                let (policy, value) = crate::nets::join(self.team.as_deref(), policy_half, value_half);
+                let ((pg, ent, kl, clipped, (actor_norm, log_std_norm)), (vloss, critic_norm)) = (policy?, value?);
                 // One global norm over both networks, as SB3 clips all policy parameters together.
-                let norm = (trustrl_nn::grad_norm(&g_actor).powi(2)
-                    + trustrl_nn::grad_norm(&g_critic).powi(2)
-                    + trustrl_nn::grad_norm(&g_log_std).powi(2))
-                .sqrt();
+                let norm = (actor_norm.powi(2) + critic_norm.powi(2) + log_std_norm.powi(2)).sqrt();
                 s.grad_norm = crate::nets::worst_norm(s.grad_norm, norm);
-                if norm > c.max_grad_norm {
-                    let f = (c.max_grad_norm / (norm + 1e-6)) as f32;
-                    g_actor.iter_mut().chain(g_critic.iter_mut()).chain(g_log_std.iter_mut()).for_each(|g| *g *= f);
-                }
-                self.opt_actor.step(&mut self.actor.params, &g_actor);
-                self.opt_critic.step(&mut self.critic.params, &g_critic);
-                if let Some(g) = &mut self.gaussian {
-                    g.opt.step(&mut g.log_std, &g_log_std);
-                }
+                let f = (norm > c.max_grad_norm).then(|| (c.max_grad_norm / (norm + 1e-6)) as f32);
+                let (opt_actor, opt_critic, gaussian) = (&mut self.opt_actor, &mut self.opt_critic, &mut self.gaussian);
+                let (actor_params, critic_params) = (&mut self.actor.params, &mut self.critic.params);
+                let step_actor = || {
+                    if let Some(f) = f {
+                        g_actor.iter_mut().chain(g_log_std.iter_mut()).for_each(|g| *g *= f);
+                    }
+                    opt_actor.step(actor_params, &g_actor);
+                    if let Some(g) = gaussian {
+                        g.opt.step(&mut g.log_std, &g_log_std);
+                    }
+                };
+                let step_critic = || {
+                    if let Some(f) = f {
+                        g_critic.iter_mut().for_each(|g| *g *= f);
+                    }
+                    opt_critic.step(critic_params, &g_critic);
+                };
+                crate::nets::join(self.team.as_deref(), step_actor, step_critic);
                 // Cost critic: MSE to the cost returns, its own optimizer and gradient clip.
                 if let Some(cp) = &mut self.cost {
                     let vc = cp.critic.forward(&mut cp.ws, &mb_obs[..bs * d])?;
