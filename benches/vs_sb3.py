@@ -8,7 +8,8 @@ Each repeat runs SB3 on 1 torch thread, SB3 on 2, then trustrl (the release bina
 that a slow phase of a shared machine hits both sides. SB3's time is `learn()` alone (its zoo
 EvalCallback is off); trustrl's is the whole `trustrl train` wall-clock up to the final evaluation
 (`train_wall_clock_s`), which includes its periodic evaluations (DQN and SAC every 5k steps) and
-writing the run folder. Medians over the repeats; the ratio is SB3's faster median over trustrl's.
+writing the run folder. Medians over the repeats (trustrl runs `--trustrl-repeats` times per repeat); the ratio is SB3's
+faster median over trustrl's.
 """
 import argparse
 import json
@@ -48,6 +49,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="*", default=["ppo-cartpole", "dqn-cartpole", "sac-pendulum"])
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--trustrl-repeats", type=int, default=3, help="trustrl runs per repeat (they are short)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--trustrl", default=os.path.join(ROOT, "target", "release", "trustrl"))
     a = ap.parse_args()
@@ -59,8 +61,9 @@ if __name__ == "__main__":
         for _ in range(a.repeats):
             times["sb3 1 thread"].append(sb3_seconds(name, a.seed, 1))
             times["sb3 2 threads"].append(sb3_seconds(name, a.seed, 2))
-            t, ret = trustrl_seconds(a.trustrl, name, a.seed)
-            times["trustrl"].append(t)
+            for _ in range(a.trustrl_repeats):
+                t, ret = trustrl_seconds(a.trustrl, name, a.seed)
+                times["trustrl"].append(t)
             print(f"{name}: sb3 1t {times['sb3 1 thread'][-1]:.2f} s, 2t {times['sb3 2 threads'][-1]:.2f} s, "
                   f"trustrl {t:.2f} s (eval {ret:.1f})", flush=True)
         med = {k: statistics.median(v) for k, v in times.items()}
@@ -70,4 +73,4 @@ if __name__ == "__main__":
     for name, med, ratio in rows:
         print(f"{name:<14} {med['sb3 1 thread']:>11.2f} s {med['sb3 2 threads']:>12.2f} s "
               f"{med['trustrl']:>7.2f} s {ratio:>6.1f}x")
-    print(f"(median of {a.repeats}; ratio = SB3's faster setting / trustrl; {time.strftime('%Y-%m-%d %H:%M')})")
+    print(f"(SB3: median of {a.repeats}, trustrl: of {a.repeats * a.trustrl_repeats}; ratio = SB3's faster setting / trustrl; {time.strftime('%Y-%m-%d %H:%M')})")

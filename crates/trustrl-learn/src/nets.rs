@@ -60,18 +60,3 @@ pub fn team(threads: usize) -> Result<Option<std::sync::Arc<trustrl_nn::Team>>, 
     }
     trustrl_nn::Team::new(threads).map(Some).map_err(|e| LearnError::Io(format!("cannot start update threads: {e}")))
 }
-
-/// Runs `a` and `b` side by side on `team` (one after the other without one) and returns both
-/// results.
-pub fn join<A, B, RA, RB>(team: Option<&trustrl_nn::Team>, a: A, b: B) -> (RA, RB)
-where
-    A: FnOnce() -> RA + Send,
-    B: FnOnce() -> RB + Send,
-    RA: Send,
-    RB: Send,
-{
-    match team {
-        Some(t) => t.join(a, b),
-        None => (a(), b()),
-    }
-}

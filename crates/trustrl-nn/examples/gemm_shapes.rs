@@ -29,10 +29,14 @@ fn time(team: Option<&Team>, label: &str, m: usize, k: usize, n: usize, a_t: boo
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "small") {
+        small_update();
+        return;
+    }
     elementwise();
+    relu_bwd();
     latency();
     passes();
-    updates();
     if std::env::args().len() > 1 {
         return;
     }
@@ -70,30 +74,6 @@ pub fn elementwise() {
             s += trustrl_nn::grad_norm(std::hint::black_box(&g));
         }
         println!("grad_norm {n}: {:.2} us ({s:.1})", t.elapsed().as_secs_f64() / 2000.0 * 1e6);
-    }
-}
-
-#[allow(dead_code)]
-pub fn updates() {
-    use trustrl_nn::Activation::{Identity, Relu, Tanh};
-    let team = Team::new(2).unwrap();
-    for _ in 0..2 {
-        for (sizes, acts, b) in [
-            (&[4usize, 256, 256, 2][..], &[Relu, Relu, Identity][..], 64usize),
-            (&[4, 256, 256, 2], &[Relu, Relu, Identity], 256),
-            (&[4, 64, 64, 2], &[Tanh, Tanh, Identity], 256),
-        ] {
-            for t in [None, Some(&team)] {
-                let r = trustrl_nn::bench::update_bench_on(t, "x", sizes, acts, b, 1.0);
-                println!(
-                    "{:?} b{b} {}t: {:.0} updates/s {:.1} GFLOP/s",
-                    sizes,
-                    t.map_or(1, |t| t.threads()),
-                    r.updates_per_s,
-                    r.gflops
-                );
-            }
-        }
     }
 }
 
@@ -152,4 +132,26 @@ pub fn latency() {
         }
         println!("gap {gap_us} us: run() mean {:.2} us, worst {:.1} us", total / n as f64, worst);
     }
+}
+
+#[allow(dead_code)]
+pub fn relu_bwd() {
+    let n = 64 * 256;
+    let out: Vec<f32> = (0..n).map(|i| ((i * 7919) % 13) as f32 - 6.0).collect();
+    let mut g: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
+    let mut ws = trustrl_nn::Mlp::<f32>::new(&[256, 256], &[trustrl_nn::Activation::Relu]).unwrap();
+    let _ = &mut ws;
+    let t = Instant::now();
+    for _ in 0..10000 {
+        g.iter_mut().zip(&out).for_each(|(g, &a)| *g = if a > 0.0 { *g } else { 0.0 });
+        std::hint::black_box(&mut g);
+    }
+    println!("relu bwd select (baseline build): {:.2} us", t.elapsed().as_secs_f64() / 10000.0 * 1e6);
+}
+
+#[allow(dead_code)]
+pub fn small_update() {
+    use trustrl_nn::Activation::{Identity, Tanh};
+    let r = trustrl_nn::bench::update_bench("x", &[4, 64, 64, 2], &[Tanh, Tanh, Identity], 64, 6.0);
+    println!("64-wide b64: {:.0} updates/s", r.updates_per_s);
 }

@@ -1,102 +1,195 @@
-//! The update benchmark of `trustrl bench nn`: one supervised update (forward, MSE, backward, Adam)
-//! of an MLP at a fixed batch, timed single-threaded, next to this machine's GEMM roofline.
+//! The update benchmark of `trustrl bench nn`: each learner's update shape (forward, loss
+//! gradient, backward, gradient clip, Adam) on one thread and on a [`Team`] of two, next to this
+//! machine's one- and two-core GEMM rooflines.
+//!
+//! The machines this runs on are shared and their speed drifts within a minute, so every figure
+//! is the median of several short slices, and the slices of the configurations compared (one and
+//! two threads, an update and the roofline) alternate.
 
-use crate::gemm::{gemm, GemmScratch, MatRef};
-use crate::{Activation, Adam, Mlp};
+use crate::gemm::{gemm_on, GemmScratch, MatRef};
+use crate::{Activation, Adam, Mlp, Team, Workspace};
 use rand::SeedableRng;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// What one configuration measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UpdateBench {
     pub name: String,
-    pub sizes: Vec<usize>,
+    /// Threads the update ran on.
+    pub threads: usize,
     pub batch: usize,
     pub updates_per_s: f64,
-    /// Multiply-adds ×2 of the forward and backward products (input gradient of the first layer excluded).
+    /// Multiply-adds ×2 of the forward and backward products (input gradient of the first layer
+    /// excluded), of every network the update trains or evaluates.
     pub flops_per_update: f64,
     pub gflops: f64,
 }
 
-/// GFLOP/s of a square `n³` product with the engine's GEMM.
-pub fn gemm_gflops(n: usize, seconds: f64) -> f64 {
+/// Median of the values (NaN for none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// Runs each job for `slice` seconds in turn, `rounds` times, and returns each job's median rate
+/// (calls per second).
+pub fn alternate(jobs: &mut [&mut dyn FnMut()], rounds: usize, slice: f64) -> Vec<f64> {
+    let mut rates = vec![Vec::new(); jobs.len()];
+    for job in jobs.iter_mut() {
+        job(); // warm-up: first-touch allocations, woken workers
+    }
+    for _ in 0..rounds.max(1) {
+        for (job, r) in jobs.iter_mut().zip(&mut rates) {
+            // The clock is read once per batch of calls: on a virtual machine one read can cost
+            // a microsecond, 5 % of a small update.
+            let (mut n, mut batch, t0) = (0u64, 1u64, Instant::now());
+            while t0.elapsed().as_secs_f64() < slice {
+                for _ in 0..batch {
+                    job();
+                }
+                n += batch;
+                batch = (batch * 2).min(64);
+            }
+            r.push(n as f64 / t0.elapsed().as_secs_f64());
+        }
+    }
+    rates.into_iter().map(median).collect()
+}
+
+/// A square `n³` product with the engine's GEMM, split over `team` when given (the roofline).
+pub fn gemm_job(team: Option<Arc<Team>>, n: usize) -> (impl FnMut(), f64) {
     let a = vec![0.5f32; n * n];
     let b = vec![0.25f32; n * n];
     let mut c = vec![0.0f32; n * n];
     let mut s = GemmScratch::default();
-    let run = |s: &mut GemmScratch<f32>, c: &mut [f32]| {
-        gemm(s, n, n, n, MatRef { data: &a, rs: n, cs: 1 }, MatRef { data: &b, rs: n, cs: 1 }, c, n, false)
+    let job = move || {
+        let (a, b) = (MatRef { data: &a[..], rs: n, cs: 1 }, MatRef { data: &b[..], rs: n, cs: 1 });
+        gemm_on(team.as_deref(), &mut s, n, n, n, a, b, &mut c, n, false);
     };
-    run(&mut s, &mut c);
-    let (mut reps, t0) = (0u64, Instant::now());
-    while t0.elapsed().as_secs_f64() < seconds {
-        run(&mut s, &mut c);
-        reps += 1;
+    (job, 2.0 * (n * n * n) as f64)
+}
+
+/// GFLOP/s of a square `n³` product with the engine's GEMM on one thread, over about `seconds`.
+pub fn gemm_gflops(n: usize, seconds: f64) -> f64 {
+    let (mut job, flops) = gemm_job(None, n);
+    alternate(&mut [&mut job], 5, seconds / 5.0)[0] * flops / 1e9
+}
+
+/// One network trained on a fixed batch: its workspace, gradients and Adam.
+struct Trained {
+    net: Mlp<f32>,
+    ws: Workspace<f32>,
+    grads: Vec<f32>,
+    adam: Adam<f32>,
+    dy: Vec<f32>,
+}
+
+impl Trained {
+    fn new(sizes: &[usize], acts: &[Activation], batch: usize, seed: u64) -> Trained {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut net = Mlp::<f32>::new(sizes, acts).expect("valid sizes");
+        net.init_default(&mut rng);
+        Trained {
+            ws: net.workspace(batch),
+            grads: vec![0.0; net.num_params()],
+            adam: Adam::new(net.num_params(), 1e-4),
+            dy: vec![0.0; batch * net.output_dim()],
+            net,
+        }
     }
-    2.0 * (n * n * n) as f64 * reps as f64 / t0.elapsed().as_secs_f64() / 1e9
-}
-
-/// Times MSE + Adam updates of an MLP with these sizes and activations for about `seconds`.
-pub fn update_bench(name: &str, sizes: &[usize], acts: &[Activation], batch: usize, seconds: f64) -> UpdateBench {
-    update_bench_on(None, name, sizes, acts, batch, seconds)
-}
-
-/// [`update_bench`] with the products split over `team` (see [`crate::Team`]).
-pub fn update_bench_on(
-    team: Option<&std::sync::Arc<crate::Team>>,
-    name: &str,
-    sizes: &[usize],
-    acts: &[Activation],
-    batch: usize,
-    seconds: f64,
-) -> UpdateBench {
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0);
-    let mut net = Mlp::<f32>::new(sizes, acts).expect("valid sizes");
-    net.init_default(&mut rng);
-    let mut ws = net.workspace(batch);
-    ws.set_team(team.cloned());
-    let mut grads = vec![0.0f32; net.num_params()];
-    let mut adam = Adam::new(net.num_params(), 1e-4);
-    let x: Vec<f32> = (0..batch * sizes[0]).map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5).collect();
-    let target: Vec<f32> = (0..batch * net.output_dim()).map(|i| ((i * 104729) % 1000) as f32 / 1000.0).collect();
-    let mut dy = vec![0.0f32; target.len()];
-    let mut update = || {
-        let y = net.forward(&mut ws, &x).expect("shapes");
+    /// Forward, MSE gradient toward `target`, backward, clip, Adam (split over `split`).
+    fn update(&mut self, x: &[f32], target: &[f32], split: Option<&Team>) {
+        let y = self.net.forward(&mut self.ws, x).expect("shapes");
         let scale = 2.0 / y.len() as f32;
-        for ((d, &yv), &t) in dy.iter_mut().zip(y).zip(&target) {
+        for ((d, &yv), &t) in self.dy.iter_mut().zip(y).zip(target) {
             *d = scale * (yv - t);
         }
-        net.backward(&mut ws, &dy, Some(&mut grads), None).expect("shapes");
-        adam.step(&mut net.params, &grads);
+        self.net.backward(&mut self.ws, &self.dy, Some(&mut self.grads), None).expect("shapes");
+        crate::clip_grad_norm_on(split, &mut self.grads, 10.0);
+        self.adam.step_on(split, &mut self.net.params, &self.grads);
+    }
+}
+
+/// How an update uses its networks (each learner's shape).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// One network trained (its passes split over the team at large batches).
+    Single,
+    /// Two networks trained independently, side by side on a team (PPO's and A2C's actor and
+    /// critic).
+    Pair,
+    /// One network trained, with a target copy evaluated on the next observations side by side
+    /// (DQN).
+    WithTarget,
+}
+
+/// A learner's update as a closure, on `threads` threads, and its FLOPs.
+pub fn update_job(
+    shape: Shape,
+    sizes: &[usize],
+    acts: &[Activation],
+    second: Option<&[usize]>,
+    batch: usize,
+    threads: usize,
+) -> (impl FnMut(), f64) {
+    let team = (threads > 1).then(|| Team::new(threads).expect("threads start"));
+    let mut a = Trained::new(sizes, acts, batch, 0);
+    let mut b = Trained::new(second.unwrap_or(sizes), acts, batch, 1);
+    if shape == Shape::Single || shape == Shape::WithTarget {
+        a.ws.set_team(team.clone());
+        b.ws.set_team(team.clone());
+    }
+    let x: Vec<f32> = (0..batch * sizes[0]).map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5).collect();
+    let x2: Vec<f32> = x.iter().map(|v| -v).collect();
+    let ta: Vec<f32> = (0..batch * a.net.output_dim()).map(|i| ((i * 104729) % 1000) as f32 / 1000.0).collect();
+    let tb: Vec<f32> = (0..batch * b.net.output_dim()).map(|i| ((i * 7727) % 1000) as f32 / 1000.0).collect();
+    let flops = match shape {
+        Shape::Single => a.net.train_flops(batch),
+        Shape::Pair => a.net.train_flops(batch) + b.net.train_flops(batch),
+        Shape::WithTarget => a.net.train_flops(batch) + b.net.forward_flops(batch),
     };
-    for _ in 0..10 {
-        update();
-    }
-    let (mut n, t0) = (0u64, Instant::now());
-    while t0.elapsed().as_secs_f64() < seconds {
-        update();
-        n += 1;
-    }
-    let ups = n as f64 / t0.elapsed().as_secs_f64();
-    // forward: 2·b·i·o per layer; backward: dW 2·b·i·o, dX 2·b·i·o (not for the first layer).
-    let flops: f64 = sizes
-        .windows(2)
-        .enumerate()
-        .map(|(l, w)| {
-            let f = 2.0 * (batch * w[0] * w[1]) as f64;
-            if l == 0 {
-                2.0 * f
-            } else {
-                3.0 * f
+    let split = move |t: &Option<Arc<Team>>| t.clone().filter(|_| batch >= crate::SPLIT_MIN_BATCH);
+    let job = move || {
+        let t = team.as_deref();
+        match shape {
+            Shape::Single => a.update(&x, &ta, split(&team).as_deref()),
+            Shape::Pair => {
+                let (a, b, x, ta, tb) = (&mut a, &mut b, &x, &ta, &tb);
+                crate::join(t, move || a.update(x, ta, None), move || b.update(x, tb, None));
             }
-        })
-        .sum();
-    UpdateBench {
-        name: name.to_string(),
-        sizes: sizes.to_vec(),
-        batch,
-        updates_per_s: ups,
-        flops_per_update: flops,
-        gflops: ups * flops / 1e9,
-    }
+            Shape::WithTarget => {
+                // The trained network's forward pass and loss gradient here, the target's
+                // forward pass on the other thread.
+                let (aw, bw, an, bn, ady, ta) = (&mut a.ws, &mut b.ws, &a.net, &b.net, &mut a.dy, &ta);
+                let (x, x2) = (&x, &x2);
+                let online = move || {
+                    let y = an.forward(aw, x).expect("shapes");
+                    let scale = 2.0 / y.len() as f32;
+                    for ((d, &yv), &tv) in ady.iter_mut().zip(y).zip(ta) {
+                        *d = scale * (yv - tv);
+                    }
+                };
+                let target = move || _ = bn.forward(bw, x2).expect("shapes");
+                crate::join(t, online, target);
+                a.net.backward(&mut a.ws, &a.dy, Some(&mut a.grads), None).expect("shapes");
+                let s = split(&team);
+                crate::clip_grad_norm_on(s.as_deref(), &mut a.grads, 10.0);
+                a.adam.step_on(s.as_deref(), &mut a.net.params, &a.grads);
+            }
+        }
+    };
+    (job, flops)
+}
+
+/// Times MSE + Adam updates of one MLP with these sizes and activations for about `seconds` on one
+/// thread.
+pub fn update_bench(name: &str, sizes: &[usize], acts: &[Activation], batch: usize, seconds: f64) -> UpdateBench {
+    let (mut job, flops) = update_job(Shape::Single, sizes, acts, None, batch, 1);
+    let ups = alternate(&mut [&mut job], 5, seconds / 5.0)[0];
+    UpdateBench { name: name.to_string(), threads: 1, batch, updates_per_s: ups, flops_per_update: flops, gflops: ups * flops / 1e9 }
 }

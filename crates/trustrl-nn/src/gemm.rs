@@ -7,7 +7,7 @@
 //! stride) against rows of B (read in place when contiguous, else packed). Only partial edge blocks
 //! and transposed B are packed, zero-padded, into the caller's scratch.
 
-use crate::team::Team;
+use crate::team::{Shared, Team};
 use crate::Float;
 
 /// A read-only matrix view: element `(r, c)` is `data[r * rs + c * cs]`.
@@ -211,7 +211,7 @@ fn gemm_isa<T: Float>(
                 &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>),
                 MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs },
                 MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs },
-                SyncPtr(cp as *mut f32),
+                Shared(cp as *mut f32),
             )
         };
         // One product of columns [j0, j0 + n) of B and C, on scratch `s`.
@@ -255,20 +255,6 @@ fn gemm_isa<T: Float>(
         return;
     }
     driver::<T, 4, 8>(scratch, m, k, n, a, b, cp, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
-}
-
-/// C's base pointer, shared by the threads of a split product (they write disjoint elements).
-#[derive(Clone, Copy)]
-struct SyncPtr(*mut f32);
-// SAFETY: see above; the pointer outlives the split (`Team::run` returns after every part).
-unsafe impl Sync for SyncPtr {}
-unsafe impl Send for SyncPtr {}
-
-impl SyncPtr {
-    // A method, so that closures capture the whole (Sync) wrapper, not its raw field.
-    fn get(self) -> *mut f32 {
-        self.0
-    }
 }
 
 /// Products of at least this many FLOPs (4.2M: a 64 × 256 × 256 product, about 40 µs on one

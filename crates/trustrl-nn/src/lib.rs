@@ -26,9 +26,11 @@ mod team;
 
 pub use float::Float;
 pub use init::{normal, orthogonal};
-pub use mlp::{Activation, Layer, Mlp, Workspace};
-pub use optim::{clip_grad_norm, grad_norm, hard_update, polyak_update, Adam, Optimizer, RmsProp};
-pub use team::Team;
+pub use mlp::{Activation, Layer, Mlp, Workspace, SPLIT_MIN_BATCH};
+pub use optim::{
+    clip_grad_norm, clip_grad_norm_on, grad_norm, grad_norm_on, hard_update, polyak_update, Adam, Optimizer, RmsProp,
+};
+pub use team::{join, Team};
 
 /// Errors of the engine: shapes that do not fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -5,7 +5,7 @@
 //! `[out]`), so optimizers, gradient clipping and target-network updates are loops over slices.
 
 use crate::gemm::{gemm_on, GemmScratch, MatRef};
-use crate::team::Team;
+use crate::team::{Shared, Team};
 use crate::{Float, NnError};
 use std::sync::Arc;
 
@@ -67,20 +67,11 @@ pub struct Workspace<T: Float> {
     act_ptrs: Vec<Shared<*mut T>>,
 }
 
-/// A pointer shared by the threads of one split pass, each touching its own rows.
-#[derive(Debug, Clone, Copy)]
-struct Shared<P>(P);
-// SAFETY: the threads of a split pass write disjoint rows, and the pass ends (`Team::run`
-// returns) before the buffers are touched otherwise.
-unsafe impl<P> Sync for Shared<P> {}
-unsafe impl<P> Send for Shared<P> {}
-
-impl<P: Copy> Shared<P> {
-    // A method, so that closures capture the whole (Sync) wrapper, not its raw field.
-    fn get(&self) -> P {
-        self.0
-    }
-}
+/// Smallest batch whose passes are split over a workspace's team. Splitting one network's passes
+/// makes both cores read its weights, so every optimizer step then moves the weights' cache lines
+/// between the cores; below a few hundred FLOPs per weight (batch 64: 2.5× slower Adam steps in
+/// DQN) that costs more than the second core saves.
+pub const SPLIT_MIN_BATCH: usize = 128;
 
 /// Rows `[r0, r1)` of part `p` of `parts` over `batch` rows, in multiples of 8 (so that no part is
 /// small enough to take a different GEMM path than the whole batch would).
@@ -207,7 +198,7 @@ impl<T: Float> Mlp<T> {
         // With a team, a large batch is split by rows and each thread runs every layer on its
         // rows: rows are independent in a forward pass, and each thread's rows stay in its cache.
         let team = ws.team.as_deref().filter(|t| {
-            t.threads() > 1 && batch >= 16 && self.forward_flops(batch) >= 2.0 * crate::gemm::SPLIT_FLOPS as f64
+            t.threads() > 1 && batch >= SPLIT_MIN_BATCH && self.forward_flops(batch) >= 2.0 * crate::gemm::SPLIT_FLOPS as f64
         });
         if let Some(team) = team {
             let parts = team.threads().min(batch / 8);
@@ -235,7 +226,7 @@ impl<T: Float> Mlp<T> {
             let (head, tail) = ws.acts.split_at_mut(l + 1);
             let input = &head[l][..batch * layer.inputs];
             let out = &mut tail[0][..batch * layer.outputs];
-            self.dense_forward(layer, input, out, batch, &mut ws.gemm, ws.team.as_deref());
+            self.dense_forward(layer, input, out, batch, &mut ws.gemm, None);
         }
         Ok(&ws.acts[self.layers.len()][..batch * self.output_dim()])
     }
@@ -296,7 +287,7 @@ impl<T: Float> Mlp<T> {
             return Err(NnError::Shape(format!("dx must have {} values", batch * self.input_dim())));
         }
         let Workspace { acts, grad_a, grad_b, gemm: scratch, team, .. } = ws;
-        let team = team.as_deref();
+        let team = team.as_deref().filter(|_| batch >= SPLIT_MIN_BATCH);
         // `cur` holds ∂L/∂(layer output after activation), then in place ∂L/∂(pre-activation).
         let (mut cur, mut next) = (&mut grad_a[..], &mut grad_b[..]);
         cur[..dy.len()].copy_from_slice(dy);

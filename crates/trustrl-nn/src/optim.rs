@@ -1,7 +1,37 @@
 //! Optimizers and parameter utilities over flat slices: Adam (Kingma & Ba 2015), global-norm
 //! gradient clipping, hard and Polyak target updates.
 
+use crate::team::{Shared, Team};
 use crate::Float;
+
+/// Most blocks a parameter vector is cut into by the split passes below.
+const MAX_BLOCKS: usize = 64;
+
+/// The fixed blocks `(length, count)` that `n` parameters are cut into: at least 4,096 each (a
+/// few microseconds of work), at most [`MAX_BLOCKS`]. They depend on `n` alone, so a pass split
+/// by blocks over any number of threads computes the same values.
+fn blocks(n: usize) -> (usize, usize) {
+    let len = n.div_ceil(MAX_BLOCKS).max(4096).next_multiple_of(8);
+    (len, n.div_ceil(len).max(1))
+}
+
+/// Runs `f(lo, hi)` over the blocks of `n` elements: with a team and several blocks, each thread
+/// takes a contiguous run of whole blocks; else all at once here.
+fn over_blocks(team: Option<&Team>, n: usize, f: &(dyn Fn(usize, usize) + Sync)) {
+    let (len, count) = blocks(n);
+    match team.filter(|t| t.threads() > 1 && count > 1) {
+        Some(team) => {
+            let parts = team.threads().min(count);
+            team.run(&|p| {
+                if p < parts {
+                    let (b0, b1) = (count * p / parts, count * (p + 1) / parts);
+                    f(b0 * len, (b1 * len).min(n));
+                }
+            });
+        }
+        None => f(0, n),
+    }
+}
 
 /// Adam with bias correction, as PyTorch's `torch.optim.Adam` (eps added to the corrected √v̂).
 #[derive(Debug, Clone, PartialEq)]
@@ -35,6 +65,11 @@ impl<T: Float> Adam<T> {
     }
     /// One update `params -= lr · m̂ / (√v̂ + eps)`. Allocates nothing.
     pub fn step(&mut self, params: &mut [T], grads: &[T]) {
+        self.step_on(None, params, grads)
+    }
+
+    /// [`Adam::step`] with the parameters split in blocks over `team` (bitwise the same result).
+    pub fn step_on(&mut self, team: Option<&Team>, params: &mut [T], grads: &[T]) {
         self.t += 1;
         let (b1, b2) = (T::from_f64(self.beta1), T::from_f64(self.beta2));
         let (one_b1, one_b2) = (T::ONE - b1, T::ONE - b2);
@@ -48,26 +83,56 @@ impl<T: Float> Adam<T> {
         // would otherwise decay into subnormal numbers, on which sqrt and division run an order of
         // magnitude slower. The update such a moment would make is below 1e-22.
         let tiny = T::from_f64(1e-30);
-        let (m, v) = (&mut self.m, &mut self.v);
-        crate::float::wide(
-            #[inline(always)]
-            || {
-                for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
-                    let m1 = b1 * *m + one_b1 * g;
-                    let v1 = b2 * *v + one_b2 * g * g;
-                    *m = if m1 < tiny && -m1 < tiny { T::ZERO } else { m1 };
-                    *v = if v1 < tiny { T::ZERO } else { v1 };
-                    *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
-                }
-            },
-        )
+        let n = params.len().min(grads.len()).min(self.m.len()).min(self.v.len());
+        let (pp, mp, vp) = (Shared(params.as_mut_ptr()), Shared(self.m.as_mut_ptr()), Shared(self.v.as_mut_ptr()));
+        over_blocks(team, n, &|lo, hi| {
+            // SAFETY: each call gets its own range [lo, hi) of the n elements all four slices hold.
+            let (params, m, v) = unsafe {
+                (
+                    std::slice::from_raw_parts_mut(pp.get().add(lo), hi - lo),
+                    std::slice::from_raw_parts_mut(mp.get().add(lo), hi - lo),
+                    std::slice::from_raw_parts_mut(vp.get().add(lo), hi - lo),
+                )
+            };
+            let grads = &grads[lo..hi];
+            crate::float::wide(
+                #[inline(always)]
+                || {
+                    for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
+                        let m1 = b1 * *m + one_b1 * g;
+                        let v1 = b2 * *v + one_b2 * g * g;
+                        *m = if m1 < tiny && -m1 < tiny { T::ZERO } else { m1 };
+                        *v = if v1 < tiny { T::ZERO } else { v1 };
+                        *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+                    }
+                },
+            )
+        });
     }
 }
 
 /// Global L2 norm of `grads`.
 pub fn grad_norm<T: Float>(grads: &[T]) -> f64 {
-    // Eight partial sums, added in a fixed order: the loop vectorizes and the result does not
-    // depend on anything but the values (one serial sum is bound by the add latency).
+    grad_norm_on(None, grads)
+}
+
+/// [`grad_norm`] with the blocks summed over `team`'s threads. Each block is summed with eight
+/// partial sums (the loop vectorizes; one serial sum is bound by the add latency), and the block
+/// sums are added in order: the result depends on the values alone, not on the threads.
+pub fn grad_norm_on<T: Float>(team: Option<&Team>, grads: &[T]) -> f64 {
+    let (len, count) = blocks(grads.len());
+    let mut sums = [0.0f64; MAX_BLOCKS];
+    let out = Shared(sums.as_mut_ptr());
+    over_blocks(team, grads.len(), &|lo, hi| {
+        for (i, block) in grads[lo..hi].chunks(len).enumerate() {
+            // SAFETY: block `lo / len + i` is this call's alone, and below MAX_BLOCKS.
+            unsafe { *out.get().add(lo / len + i) = sum_squares(block) };
+        }
+    });
+    sums[..count].iter().sum::<f64>().sqrt()
+}
+
+fn sum_squares<T: Float>(grads: &[T]) -> f64 {
     crate::float::wide(
         #[inline(always)]
         || {
@@ -82,8 +147,7 @@ pub fn grad_norm<T: Float>(grads: &[T]) -> f64 {
             for (a, g) in acc.iter_mut().zip(rest) {
                 *a += g.to_f64() * g.to_f64();
             }
-            let s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-            s.sqrt()
+            ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
         },
     )
 }
@@ -91,14 +155,24 @@ pub fn grad_norm<T: Float>(grads: &[T]) -> f64 {
 /// Scales `grads` so that their global L2 norm is at most `max_norm` (PyTorch's
 /// `clip_grad_norm_`); returns the norm before clipping.
 pub fn clip_grad_norm<T: Float>(grads: &mut [T], max_norm: f64) -> f64 {
-    let norm = grad_norm(grads);
+    clip_grad_norm_on(None, grads, max_norm)
+}
+
+/// [`clip_grad_norm`] split in blocks over `team` (bitwise the same result).
+pub fn clip_grad_norm_on<T: Float>(team: Option<&Team>, grads: &mut [T], max_norm: f64) -> f64 {
+    let norm = grad_norm_on(team, grads);
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
         let c = T::from_f64(coef);
-        crate::float::wide(
-            #[inline(always)]
-            || grads.iter_mut().for_each(|g| *g *= c),
-        );
+        let g = Shared(grads.as_mut_ptr());
+        over_blocks(team, grads.len(), &|lo, hi| {
+            // SAFETY: each call gets its own range of `grads`.
+            let grads = unsafe { std::slice::from_raw_parts_mut(g.get().add(lo), hi - lo) };
+            crate::float::wide(
+                #[inline(always)]
+                || grads.iter_mut().for_each(|g| *g *= c),
+            )
+        });
     }
     norm
 }

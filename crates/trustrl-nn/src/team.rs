@@ -54,7 +54,7 @@ fn wait_while(busy: impl Fn() -> bool, can_sleep: bool) -> bool {
 
 type Job = *const (dyn Fn(usize) + Sync);
 
-struct Shared {
+struct State {
     /// Bumped once per job; workers wait for it to change.
     epoch: AtomicU64,
     /// The current job, valid while `pending > 0` (see [`Team::run`]).
@@ -73,12 +73,27 @@ struct Shared {
 
 // SAFETY: `job` is written only by the thread that holds `busy` in `run`, while no worker reads it
 // (before the epoch bump, after `pending` reached 0); workers read it only between those points.
-unsafe impl Sync for Shared {}
-unsafe impl Send for Shared {}
+unsafe impl Sync for State {}
+unsafe impl Send for State {}
+
+/// A pointer shared by the threads of one split pass, each touching its own elements.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Shared<P>(pub(crate) P);
+// SAFETY: the threads of a split pass touch disjoint elements, and the pass ends (`Team::run`
+// returns) before the memory is used otherwise.
+unsafe impl<P> Sync for Shared<P> {}
+unsafe impl<P> Send for Shared<P> {}
+
+impl<P: Copy> Shared<P> {
+    // A method, so that closures capture the whole (Sync) wrapper, not its raw field.
+    pub(crate) fn get(&self) -> P {
+        self.0
+    }
+}
 
 /// Persistent threads that share one update's work (see the module docs).
 pub struct Team {
-    shared: Arc<Shared>,
+    shared: Arc<State>,
     busy: AtomicBool,
     workers: Vec<JoinHandle<()>>,
 }
@@ -94,7 +109,7 @@ impl Team {
     /// workers; fails only if the OS refuses a thread.
     pub fn new(threads: usize) -> std::io::Result<Arc<Team>> {
         let threads = threads.max(1);
-        let shared = Arc::new(Shared {
+        let shared = Arc::new(State {
             epoch: AtomicU64::new(0),
             job: UnsafeCell::new(None),
             pending: AtomicUsize::new(0),
@@ -193,6 +208,21 @@ impl Team {
     }
 }
 
+/// Runs `a` and `b` side by side on `team` (one after the other, here, without one) and returns
+/// both results.
+pub fn join<A, B, RA, RB>(team: Option<&Team>, a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    match team {
+        Some(t) => t.join(a, b),
+        None => (a(), b()),
+    }
+}
+
 impl Drop for Team {
     fn drop(&mut self) {
         let sh = &*self.shared;
@@ -208,7 +238,7 @@ impl Drop for Team {
     }
 }
 
-fn worker(sh: &Shared, part: usize) {
+fn worker(sh: &State, part: usize) {
     let mut seen = 0u64;
     loop {
         // Wait for the next epoch: spin, yield, then sleep.

@@ -9,7 +9,8 @@ use trustrl_env::{make, DynEnv};
 pub enum Bench {
     /// Environment stepping throughput with random actions (autoreset included).
     Env(EnvArgs),
-    /// MLP update throughput (forward, MSE, backward, Adam; one thread) next to the GEMM roofline.
+    /// Every learner's update shape (forward, loss gradient, backward, clip, Adam) on 1 and 2 threads,
+    /// next to the one- and two-core GEMM rooflines.
     Nn(NnArgs),
     /// Full SAC and TD3 gradient steps (Pendulum-v1 shapes) on 1 and 2 threads, next to the roofline.
     Offpolicy(OffArgs),
@@ -142,37 +143,59 @@ fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
-    use trustrl_nn::bench::{gemm_gflops, update_bench};
+    use trustrl_nn::bench::{alternate, gemm_job, update_job, Shape};
     use trustrl_nn::Activation::{Identity, Relu, Tanh};
     if a.seconds.is_nan() || a.seconds <= 0.0 {
         return usage("--seconds must be positive");
     }
-    let roof = gemm_gflops(256, a.seconds / 2.0);
-    let runs = [
-        update_bench("4-256-256-1 relu, batch 256", &[4, 256, 256, 1], &[Relu, Relu, Identity], 256, a.seconds),
-        update_bench("4-64-64-2 tanh, batch 64", &[4, 64, 64, 2], &[Tanh, Tanh, Identity], 64, a.seconds),
+    // Each learner's update shape (SAC's, TD3's and DDPG's are in `bench offpolicy`).
+    let shapes: [(&str, Shape, &[usize], &[trustrl_nn::Activation], Option<&[usize]>, usize); 5] = [
+        ("mlp 4-64-64-2 tanh, batch 64", Shape::Single, &[4, 64, 64, 2], &[Tanh, Tanh, Identity], None, 64),
+        ("mlp 4-256-256-1 relu, batch 256", Shape::Single, &[4, 256, 256, 1], &[Relu, Relu, Identity], None, 256),
+        ("ppo/a2c 4-64-64-{2,1} tanh, batch 256", Shape::Pair, &[4, 64, 64, 2], &[Tanh, Tanh, Identity], Some(&[4, 64, 64, 1]), 256),
+        ("dqn 4-256-256-2 relu, batch 256", Shape::WithTarget, &[4, 256, 256, 2], &[Relu, Relu, Identity], None, 256),
+        ("dqn 4-256-256-2 relu, batch 64", Shape::WithTarget, &[4, 256, 256, 2], &[Relu, Relu, Identity], None, 64),
     ];
+    let team = trustrl_nn::Team::new(2)?;
+    let (mut roof1, gemm_flops) = gemm_job(None, 256);
+    let (mut roof2, _) = gemm_job(Some(team), 256);
+    let mut jobs: Vec<(Box<dyn FnMut()>, f64)> = vec![(Box::new(&mut roof1), gemm_flops), (Box::new(&mut roof2), gemm_flops)];
+    for &(_, shape, sizes, acts, second, batch) in &shapes {
+        for threads in [1, 2] {
+            let (job, flops) = update_job(shape, sizes, acts, second, batch, threads);
+            jobs.push((Box::new(job), flops));
+        }
+    }
+    let mut refs: Vec<&mut dyn FnMut()> = jobs.iter_mut().map(|(j, _)| j as &mut dyn FnMut()).collect();
+    let rates = alternate(&mut refs, 5, a.seconds / 5.0);
+    let gflops: Vec<f64> = rates.iter().zip(&jobs).map(|(r, (_, f))| r * f / 1e9).collect();
+    let (g1, g2) = (gflops[0], gflops[1]);
+    let rows: Vec<_> = shapes
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.0, s.5, rates[2 + 2 * i], rates[3 + 2 * i], gflops[2 + 2 * i], gflops[3 + 2 * i], jobs[2 + 2 * i].1))
+        .collect();
     if a.json {
-        let rows: Vec<_> = runs
+        let v: Vec<_> = rows
             .iter()
-            .map(|r| {
-                serde_json::json!({"name": r.name, "batch": r.batch, "updates_per_s": r.updates_per_s,
-                    "flops_per_update": r.flops_per_update, "gflops": r.gflops,
-                    "roofline_updates_per_s": roof * 1e9 / r.flops_per_update})
+            .map(|&(name, batch, u1, u2, f1, f2, flops)| {
+                serde_json::json!({"name": name, "batch": batch, "flops_per_update": flops,
+                    "updates_per_s_1_thread": u1, "updates_per_s_2_threads": u2, "speedup_2_threads": u2 / u1,
+                    "gflops_1_thread": f1, "gflops_2_threads": f2,
+                    "fraction_of_one_core_roofline": f1 / g1, "fraction_of_two_core_roofline": f2 / g2})
             })
             .collect();
-        outln!("{}", serde_json::json!({"gemm_256_gflops": roof, "updates": rows}))?;
+        outln!("{}", serde_json::json!({"gemm_256_gflops_one_core": g1, "gemm_256_gflops_two_cores": g2, "updates": v}))?;
     } else {
-        outln!("GEMM roofline (256^3 sgemm, 1 thread): {roof:.1} GFLOP/s")?;
-        for r in &runs {
+        outln!("GEMM roofline (256^3 sgemm): one core {g1:.1} GFLOP/s, two cores {g2:.1} GFLOP/s")?;
+        outln!("(medians of 5 alternating slices; every update shape on 1 and 2 threads)")?;
+        for (name, _, u1, u2, f1, f2, flops) in rows {
             outln!(
-                "{:<30} {:>9.0} updates/s  {:>6.2} MFLOP/update  {:>5.1} GFLOP/s  ({:.0}% of roofline, ceiling {:.0} updates/s)",
-                r.name,
-                r.updates_per_s,
-                r.flops_per_update / 1e6,
-                r.gflops,
-                100.0 * r.gflops / roof,
-                roof * 1e9 / r.flops_per_update
+                "{name:<38} {:>6.2} MFLOP  1 thread {u1:>8.0}/s {f1:>6.1} GFLOP/s ({:>3.0}% of 1 core)  2 threads {u2:>8.0}/s {f2:>6.1} GFLOP/s ({:>3.0}% of 2 cores)  x{:.2}",
+                flops / 1e6,
+                100.0 * f1 / g1,
+                100.0 * f2 / g2,
+                u2 / u1
             )?;
         }
     }

@@ -25,7 +25,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use trustrl_env::vector::VecActions;
 use trustrl_env::EnvMaker;
-use trustrl_nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
+use trustrl_nn::{clip_grad_norm_on, polyak_update, Adam, Mlp, Workspace};
 
 /// DQN hyperparameters. Defaults are Stable-Baselines3's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -236,6 +236,8 @@ pub struct DqnRun {
     t: u64,
     total_timesteps: u64,
     s: Scratch,
+    /// The threads a gradient step runs on (`None`: this one), from `cfg.threads`.
+    team: Option<std::sync::Arc<trustrl_nn::Team>>,
     /// Whether the environment has given an action mask (the greedy policy then declares that it
     /// takes one); from the current observation and every step since (not checkpointed).
     gave_masks: bool,
@@ -302,6 +304,7 @@ impl DqnRun {
             t: 0,
             total_timesteps,
             s,
+            team,
             gave_masks: crate::policy::gives_masks(&stepper),
             stepper,
         })
@@ -390,14 +393,23 @@ impl DqnRun {
         // ---- training phase ----
         let progress_remaining = 1.0 - t as f64 / total as f64;
         agent.adam.lr = c.learning_rate_schedule.at(c.learning_rate, progress_remaining);
-        let (buf, s) = (&self.buf, &mut self.s);
+        let (buf, s, team) = (&self.buf, &mut self.s, &self.team);
         let t_update = std::time::Instant::now();
         let (mut loss_sum, mut q_sum, mut grad_norm) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..c.gradient_steps {
             buf.sample(&mut self.rng, &mut s.idx);
             buf.gather(&s.idx, &mut s.mb_obs, &mut s.mb_act, &mut s.mb_next);
+            // The target network on s' and the online network on s are independent: with a team
+            // they run side by side.
+            let (target, q) = (&agent.target, &agent.q);
+            let (ws_t, ws_q, mb_next, mb_obs) = (&mut s.ws_t, &mut s.ws_q, &s.mb_next, &s.mb_obs);
+            // The online network stays on this thread, whose optimizer writes its weights (a
+            // network read on both cores and written on one moves its cache lines every step);
+            // the target's weights change only between training phases.
+            let (q_all, q_next) =
+                trustrl_nn::join(team.as_deref(), move || q.forward(ws_q, mb_obs), move || target.forward(ws_t, mb_next));
+            let (q_next, q_all) = (q_next?, q_all?);
             // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
-            let q_next = agent.target.forward(&mut s.ws_t, &s.mb_next)?;
             let online_next = if c.double_dqn { Some(agent.q.forward(&mut s.ws_q2, &s.mb_next)?) } else { None };
             for (j, &k) in s.idx.iter().enumerate() {
                 let online = online_next.map(|on| &on[j * na..(j + 1) * na]);
@@ -406,7 +418,6 @@ impl DqnRun {
                 s.y[j] = td_target(r, term, &q_next[j * na..(j + 1) * na], online, next_mask, c.gamma as f32);
             }
             // Huber loss on Q(s, a), mean over the batch.
-            let q_all = agent.q.forward(&mut s.ws_q, &s.mb_obs)?;
             s.dq.fill(0.0);
             for j in 0..b {
                 let a = s.mb_act[j] as usize;
@@ -417,8 +428,11 @@ impl DqnRun {
                 s.dq[j * na + a] = diff.clamp(-1.0, 1.0) / b as f32;
             }
             agent.q.backward(&mut s.ws_q, &s.dq, Some(&mut s.grads), None)?;
-            grad_norm = crate::nets::worst_norm(grad_norm, clip_grad_norm(&mut s.grads, c.max_grad_norm));
-            agent.adam.step(&mut agent.q.params, &s.grads);
+            // Split like the products that wrote the gradients (at large batches only).
+            let split = team.as_deref().filter(|_| b >= trustrl_nn::SPLIT_MIN_BATCH);
+            let norm = clip_grad_norm_on(split, &mut s.grads, c.max_grad_norm);
+            grad_norm = crate::nets::worst_norm(grad_norm, norm);
+            agent.adam.step_on(split, &mut agent.q.params, &s.grads);
         }
         let steps = c.gradient_steps.max(1) as f64;
         let stats = DqnStats {

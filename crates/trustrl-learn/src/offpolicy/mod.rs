@@ -361,7 +361,7 @@ pub fn for_each_critic(
 ) -> Result<(), LearnError> {
     match critics {
         [first, second, rest @ ..] if team.is_some() => {
-            let (r0, r1) = crate::nets::join(team, || f(first), || f(second));
+            let (r0, r1) = trustrl_nn::join(team, || f(first), || f(second));
             r0.and(r1)?;
             rest.iter_mut().try_for_each(f)
         }

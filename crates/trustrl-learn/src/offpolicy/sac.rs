@@ -785,7 +785,7 @@ impl SacRun {
         }
         stats.actor_loss += actor_loss;
         agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
-        agent.adam_actor.step(&mut agent.actor.params, &s.grads);
+        agent.adam_actor.step_on(team, &mut agent.actor.params, &s.grads);
         if let Some(risk) = agent.risk.as_mut() {
             if risk.mode == RiskUse::Lagrangian {
                 // ν's step on `log ν · (ε − Q_risk(s, a_π))`, with the Q_risk of before the actor's step.

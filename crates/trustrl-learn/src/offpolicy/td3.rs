@@ -462,7 +462,7 @@ impl Td3Run {
             }
         }
         agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
-        agent.adam_actor.step(&mut agent.actor.params, &s.grads);
+        agent.adam_actor.step_on(team, &mut agent.actor.params, &s.grads);
         agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
         polyak_update(&mut agent.actor_target.params, &agent.actor.params, c.tau);
         Ok(true)

@@ -643,7 +643,7 @@ impl Ppo {
                     critic.backward(ws_c, &dv[..bs], Some(&mut g_critic), None)?;
                     Ok((vloss, trustrl_nn::grad_norm(&g_critic)))
                 };
-                let (policy, value) = crate::nets::join(self.team.as_deref(), policy_half, value_half);
+                let (policy, value) = trustrl_nn::join(self.team.as_deref(), policy_half, value_half);
                 let ((pg, ent, kl, clipped, (actor_norm, log_std_norm)), (vloss, critic_norm)) = (policy?, value?);
                 // One global norm over both networks, as SB3 clips all policy parameters together.
                 let norm = (actor_norm.powi(2) + critic_norm.powi(2) + log_std_norm.powi(2)).sqrt();
@@ -666,7 +666,7 @@ impl Ppo {
                     }
                     opt_critic.step(critic_params, &g_critic);
                 };
-                crate::nets::join(self.team.as_deref(), step_actor, step_critic);
+                trustrl_nn::join(self.team.as_deref(), step_actor, step_critic);
                 // Cost critic: MSE to the cost returns, its own optimizer and gradient clip.
                 if let Some(cp) = &mut self.cost {
                     let vc = cp.critic.forward(&mut cp.ws, &mb_obs[..bs * d])?;
