@@ -191,5 +191,12 @@ pub fn update_job(
 pub fn update_bench(name: &str, sizes: &[usize], acts: &[Activation], batch: usize, seconds: f64) -> UpdateBench {
     let (mut job, flops) = update_job(Shape::Single, sizes, acts, None, batch, 1);
     let ups = alternate(&mut [&mut job], 5, seconds / 5.0)[0];
-    UpdateBench { name: name.to_string(), threads: 1, batch, updates_per_s: ups, flops_per_update: flops, gflops: ups * flops / 1e9 }
+    UpdateBench {
+        name: name.to_string(),
+        threads: 1,
+        batch,
+        updates_per_s: ups,
+        flops_per_update: flops,
+        gflops: ups * flops / 1e9,
+    }
 }

@@ -108,36 +108,6 @@ pub(crate) fn tanh_f32(x: f32) -> f32 {
     p / q
 }
 
-/// `tanh` in place over a slice, vectorized: for `f32` the loop is compiled for AVX-512 or AVX2 and
-/// chosen at run time (the baseline x86-64 build would use 4-wide SSE).
-pub(crate) fn tanh_in_place<T: Float>(x: &mut [T]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
-        // SAFETY: T is f32 (checked above).
-        let x32 = unsafe { &mut *(x as *mut [T] as *mut [f32]) };
-        use crate::gemm::{isa, Isa};
-        match isa() {
-            // SAFETY: the features were detected at run time.
-            Isa::Avx512 => return unsafe { tanh_avx512(x32) },
-            Isa::Avx2 => return unsafe { tanh_avx2(x32) },
-            Isa::Generic => {}
-        }
-    }
-    x.iter_mut().for_each(|v| *v = v.tanh_act());
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn tanh_avx512(x: &mut [f32]) {
-    x.iter_mut().for_each(|v| *v = tanh_f32(*v));
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn tanh_avx2(x: &mut [f32]) {
-    x.iter_mut().for_each(|v| *v = tanh_f32(*v));
-}
-
 /// Runs `f` compiled for AVX-512 or AVX2 where the CPU has them (chosen at run time), so that the
 /// element-wise loops inside vectorize 16 or 8 wide instead of the baseline build's 4. The
 /// arithmetic is unchanged (no operation is fused or reordered), so results are bitwise the same.

@@ -5,7 +5,18 @@
 //! register-tiled micro-kernel (fused multiply-add, compiled for AVX-512 or AVX2+FMA and chosen at
 //! run time) computes each `MR × NR` tile of C, broadcasting single values of A (read in place, any
 //! stride) against rows of B (read in place when contiguous, else packed). Only partial edge blocks
-//! and transposed B are packed, zero-padded, into the caller's scratch.
+//! and transposed B are packed, zero-padded, into the caller's scratch; a transposed B (the
+//! forward pass's Wᵀ) is packed by 8 × 8 register transposes.
+//!
+//! Products with at most four rows or columns skip the tiles, which would pad them to 8 × 32:
+//! - few columns, contiguous A rows (an output layer): dot products (`thin`);
+//! - few rows, contiguous B columns (acting on one observation, 82 → 4.5 µs at 256 × 256): the
+//!   same, transposed;
+//! - few rows, contiguous B rows, or few columns, contiguous A columns (an output or first
+//!   layer's weight gradient): row updates with the tiled kernel's operation order
+//!   (`rows_axpy`), so their values equal the tiles'.
+//!
+//! [`gemm_on`] splits a product over a [`Team`]; see there.
 
 use crate::team::{Shared, Team};
 use crate::Float;

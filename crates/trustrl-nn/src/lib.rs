@@ -8,8 +8,16 @@
 //! [`Mlp::backward`] (parameter **and** input gradients) over a [`Workspace`] sized for a batch;
 //! [`Adam`], [`RmsProp`] (behind [`Optimizer`]), [`clip_grad_norm`], [`hard_update`],
 //! [`polyak_update`] over flat slices; orthogonal and PyTorch-default initialization; FLOP counts
-//! for reporting ([`Mlp::train_flops`]); [`mod@bench`], the update benchmark behind `trustrl bench nn`.
+//! for reporting ([`Mlp::train_flops`]); [`mod@bench`], the update benchmarks behind `trustrl bench nn`.
 //! Generic over [`Float`] (`f32` to train, `f64` for gradient checks).
+//!
+//! Two cores: a [`Team`] of persistent threads ([`Team::run`], [`Team::join`], [`join`]) that a
+//! [`Workspace`] ([`Workspace::set_team`]) and the optimizers ([`Adam::step_on`],
+//! [`clip_grad_norm_on`]) split work over: GEMM products by blocks of output tiles, forward passes
+//! by rows, optimizer passes by fixed blocks of parameters; learners run independent networks side
+//! by side with [`join`]. Every split leaves each value's arithmetic as on one thread, so results
+//! are bitwise the same on any team (`tests/threads.rs`). Splits happen only where they pay (at
+//! least [`gemm::SPLIT_FLOPS`] per product and [`SPLIT_MIN_BATCH`] rows).
 //!
 //! GEMM: [`gemm`], our own register-tiled kernel (AVX-512 or AVX2+FMA, chosen at run time). Both
 //! pure-Rust GEMM crates measured here (`matrixmultiply` 0.3, `gemm` 0.19; 69–75 GFLOP/s

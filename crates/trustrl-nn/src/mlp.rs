@@ -198,7 +198,9 @@ impl<T: Float> Mlp<T> {
         // With a team, a large batch is split by rows and each thread runs every layer on its
         // rows: rows are independent in a forward pass, and each thread's rows stay in its cache.
         let team = ws.team.as_deref().filter(|t| {
-            t.threads() > 1 && batch >= SPLIT_MIN_BATCH && self.forward_flops(batch) >= 2.0 * crate::gemm::SPLIT_FLOPS as f64
+            t.threads() > 1
+                && batch >= SPLIT_MIN_BATCH
+                && self.forward_flops(batch) >= 2.0 * crate::gemm::SPLIT_FLOPS as f64
         });
         if let Some(team) = team {
             let parts = team.threads().min(batch / 8);
@@ -243,21 +245,25 @@ impl<T: Float> Mlp<T> {
         let (i, o) = (layer.inputs, layer.outputs);
         let w = &self.params[layer.weight..layer.weight + i * o];
         let b = &self.params[layer.bias..layer.bias + o];
-        for row in out.chunks_exact_mut(o) {
-            row.copy_from_slice(b);
-        }
-        // out[batch×o] += input[batch×i] · Wᵀ, W stored [o×i].
+        // out[batch×o] = input[batch×i] · Wᵀ (W stored [o×i]), then bias and activation in one
+        // pass: `t + b` is `b + t`, the sum a bias-initialized accumulating product would make.
         let x = MatRef { data: input, rs: i, cs: 1 };
         let wt = MatRef { data: w, rs: 1, cs: i };
-        gemm_on(team, scratch, batch, i, o, x, wt, out, o, true);
-        match layer.activation {
-            Activation::Identity => {}
-            Activation::Tanh => crate::float::tanh_in_place(out),
-            Activation::Relu => crate::float::wide(
-                #[inline(always)]
-                || out.iter_mut().for_each(|v| *v = v.max(T::ZERO)),
-            ),
-        }
+        gemm_on(team, scratch, batch, i, o, x, wt, out, o, false);
+        let act = layer.activation;
+        crate::float::wide(
+            #[inline(always)]
+            || {
+                for row in out.chunks_exact_mut(o) {
+                    let row = row.iter_mut().zip(b);
+                    match act {
+                        Activation::Identity => row.for_each(|(v, &bj)| *v += bj),
+                        Activation::Tanh => row.for_each(|(v, &bj)| *v = (*v + bj).tanh_act()),
+                        Activation::Relu => row.for_each(|(v, &bj)| *v = (*v + bj).max(T::ZERO)),
+                    }
+                }
+            },
+        );
     }
 
     /// Backward pass for the batch of the last [`Mlp::forward`] on `ws`, given `dy = ∂L/∂output`.

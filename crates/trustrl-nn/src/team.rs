@@ -35,7 +35,7 @@ fn wait_while(busy: impl Fn() -> bool, can_sleep: bool) -> bool {
     let mut n = 0u32;
     while busy() {
         n = n.wrapping_add(1);
-        if n % 64 != 0 {
+        if !n.is_multiple_of(64) {
             std::hint::spin_loop();
             continue;
         }

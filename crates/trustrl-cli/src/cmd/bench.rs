@@ -12,15 +12,16 @@ pub enum Bench {
     /// Every learner's update shape (forward, loss gradient, backward, clip, Adam) on 1 and 2 threads,
     /// next to the one- and two-core GEMM rooflines.
     Nn(NnArgs),
-    /// Full SAC and TD3 gradient steps (Pendulum-v1 shapes) on 1 and 2 threads, next to the roofline.
+    /// Full SAC, TD3 and DDPG gradient steps (Pendulum-v1 shapes) on 1 and 2 threads, next to the
+    /// one- and two-core rooflines.
     Offpolicy(OffArgs),
 }
 
 #[derive(clap::Args)]
 pub struct OffArgs {
-    /// Gradient steps to time per configuration.
-    #[arg(long, default_value_t = 300)]
-    steps: usize,
+    /// Seconds to time all configurations (split into alternating slices).
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
     /// Hidden width of SAC's actor and critics (two layers).
     #[arg(long, default_value_t = 256)]
     width: usize,
@@ -86,56 +87,80 @@ pub fn run(b: Bench) -> anyhow::Result<ExitCode> {
 
 fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
     use trustrl_learn::offpolicy::sac::{Sac, SacConfig, SacRun};
-    use trustrl_learn::offpolicy::td3::{Td3, Td3Config, Td3Run};
-    if a.steps == 0 || a.width == 0 || a.batch == 0 {
-        return usage("--steps, --width and --batch must be positive");
+    use trustrl_learn::offpolicy::td3::{DdpgConfig, Td3, Td3Config, Td3Run};
+    use trustrl_nn::bench::{alternate, gemm_job};
+    if a.seconds.is_nan() || a.seconds <= 0.0 || a.width == 0 || a.batch == 0 {
+        return usage("--seconds, --width and --batch must be positive");
     }
-    let roof = trustrl_nn::bench::gemm_gflops(256, 1.0);
     let pendulum = trustrl_env::EnvMaker::builtin("Pendulum-v1".into())?;
-    let mut rows = Vec::new();
+    let (mut roof1, gemm_flops) = gemm_job(None, 256);
+    let (mut roof2, _) = gemm_job(Some(trustrl_nn::Team::new(2)?), 256);
+    // (name, threads, one gradient step, its FLOPs)
+    type Step = Box<dyn FnMut() -> Result<f64, trustrl_learn::LearnError>>;
+    let mut runs: Vec<(String, usize, Step, f64)> = Vec::new();
     for threads in [1, 2] {
         let cfg = SacConfig { hidden: vec![a.width; 2], batch_size: a.batch, threads, ..SacConfig::default() };
         let mut run = SacRun::new(Sac::new(cfg, 3, 1, 0)?, &pendulum, 1_000_000, 0)?;
         run.fill_random(2_000)?;
-        run.train_steps(20)?; // warm-up
-        let t = Instant::now();
-        let flops = run.train_steps(a.steps)?;
-        let s = t.elapsed().as_secs_f64();
-        rows.push((
+        let flops = run.train_steps(1)?;
+        runs.push((
             format!("sac {0}x{0} batch {1}", a.width, a.batch),
             threads,
-            a.steps as f64 / s,
-            flops / a.steps as f64,
-            flops / s / 1e9,
+            Box::new(move || run.train_steps(1)),
+            flops,
         ));
-        let cfg = Td3Config { batch_size: a.batch, threads, ..Td3Config::default() };
-        let mut run = Td3Run::new(Td3::new(cfg, 3, 1, 0)?, &pendulum, 1_000_000, 0)?;
-        run.fill_random(2_000)?;
-        run.train_steps(20)?;
-        let t = Instant::now();
-        let flops = run.train_steps(a.steps)?;
-        let s = t.elapsed().as_secs_f64();
-        rows.push((
-            format!("td3 400x300 batch {}", a.batch),
-            threads,
-            a.steps as f64 / s,
-            flops / a.steps as f64,
-            flops / s / 1e9,
-        ));
+        for (name, cfg) in [
+            ("td3", Td3Config { batch_size: a.batch, threads, ..Td3Config::default() }),
+            ("ddpg", DdpgConfig { batch_size: a.batch, threads, ..DdpgConfig::default() }.to_td3()),
+        ] {
+            let mut run = Td3Run::new(Td3::new(cfg, 3, 1, 0)?, &pendulum, 1_000_000, 0)?;
+            run.fill_random(2_000)?;
+            let flops = run.train_steps(1)?;
+            runs.push((
+                format!("{name} 400x300 batch {}", a.batch),
+                threads,
+                Box::new(move || run.train_steps(1)),
+                flops,
+            ));
+        }
     }
+    let failed = std::cell::RefCell::new(None);
+    let rates = {
+        let mut jobs: Vec<Box<dyn FnMut() + '_>> = vec![Box::new(&mut roof1), Box::new(&mut roof2)];
+        for (_, _, step, _) in runs.iter_mut() {
+            let failed = &failed;
+            jobs.push(Box::new(move || {
+                if let Err(e) = step() {
+                    *failed.borrow_mut() = Some(e);
+                }
+            }));
+        }
+        let slice = a.seconds / 5.0 / jobs.len() as f64;
+        let mut refs: Vec<&mut dyn FnMut()> = jobs.iter_mut().map(|j| j as &mut dyn FnMut()).collect();
+        alternate(&mut refs, 5, slice)
+    };
+    if let Some(e) = failed.into_inner() {
+        return Err(e.into());
+    }
+    let (g1, g2) = (rates[0] * gemm_flops / 1e9, rates[1] * gemm_flops / 1e9);
+    let rows: Vec<_> =
+        runs.iter().zip(&rates[2..]).map(|((n, th, _, f), &ups)| (n.clone(), *th, ups, *f, ups * f / 1e9)).collect();
     if a.json {
         let v: Vec<_> = rows
             .iter()
             .map(|(n, th, ups, f, g)| serde_json::json!({"name": n, "threads": th, "updates_per_s": ups, "flops_per_update": f, "gflops": g}))
             .collect();
-        outln!("{}", serde_json::json!({"gemm_gflops_one_core": roof, "runs": v}))?;
+        outln!("{}", serde_json::json!({"gemm_gflops_one_core": g1, "gemm_gflops_two_cores": g2, "runs": v}))?;
     } else {
-        outln!("GEMM roofline (one core, 256³ f32): {roof:.1} GFLOP/s")?;
+        outln!("GEMM roofline (256³ f32): one core {g1:.1} GFLOP/s, two cores {g2:.1} GFLOP/s (medians of 5 alternating slices)")?;
         for (n, th, ups, f, g) in &rows {
+            let (roof, cores) = if *th == 1 { (g1, "one core") } else { (g2, "two cores") };
+            let one = rows.iter().find(|r| r.0 == *n && r.1 == 1).map_or(f64::NAN, |r| r.2);
             outln!(
-                "{n:<26} threads {th}: {ups:>7.1} updates/s  {:>6.1} MFLOP/update  {g:>6.1} GFLOP/s ({:.0}% of one core)",
+                "{n:<26} threads {th}: {ups:>7.1} updates/s  {:>6.1} MFLOP/update  {g:>6.1} GFLOP/s ({:.0}% of {cores})  x{:.2}",
                 f / 1e6,
-                100.0 * g / roof
+                100.0 * g / roof,
+                ups / one
             )?;
         }
     }
@@ -149,17 +174,27 @@ fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
         return usage("--seconds must be positive");
     }
     // Each learner's update shape (SAC's, TD3's and DDPG's are in `bench offpolicy`).
-    let shapes: [(&str, Shape, &[usize], &[trustrl_nn::Activation], Option<&[usize]>, usize); 5] = [
+    // (name, shape, sizes, activations, the second network's sizes, batch)
+    type Row<'a> = (&'a str, Shape, &'a [usize], &'a [trustrl_nn::Activation], Option<&'a [usize]>, usize);
+    let shapes: [Row; 5] = [
         ("mlp 4-64-64-2 tanh, batch 64", Shape::Single, &[4, 64, 64, 2], &[Tanh, Tanh, Identity], None, 64),
         ("mlp 4-256-256-1 relu, batch 256", Shape::Single, &[4, 256, 256, 1], &[Relu, Relu, Identity], None, 256),
-        ("ppo/a2c 4-64-64-{2,1} tanh, batch 256", Shape::Pair, &[4, 64, 64, 2], &[Tanh, Tanh, Identity], Some(&[4, 64, 64, 1]), 256),
+        (
+            "ppo/a2c 4-64-64-{2,1} tanh, batch 256",
+            Shape::Pair,
+            &[4, 64, 64, 2],
+            &[Tanh, Tanh, Identity],
+            Some(&[4, 64, 64, 1]),
+            256,
+        ),
         ("dqn 4-256-256-2 relu, batch 256", Shape::WithTarget, &[4, 256, 256, 2], &[Relu, Relu, Identity], None, 256),
         ("dqn 4-256-256-2 relu, batch 64", Shape::WithTarget, &[4, 256, 256, 2], &[Relu, Relu, Identity], None, 64),
     ];
     let team = trustrl_nn::Team::new(2)?;
     let (mut roof1, gemm_flops) = gemm_job(None, 256);
     let (mut roof2, _) = gemm_job(Some(team), 256);
-    let mut jobs: Vec<(Box<dyn FnMut()>, f64)> = vec![(Box::new(&mut roof1), gemm_flops), (Box::new(&mut roof2), gemm_flops)];
+    let mut jobs: Vec<(Box<dyn FnMut()>, f64)> =
+        vec![(Box::new(&mut roof1), gemm_flops), (Box::new(&mut roof2), gemm_flops)];
     for &(_, shape, sizes, acts, second, batch) in &shapes {
         for threads in [1, 2] {
             let (job, flops) = update_job(shape, sizes, acts, second, batch, threads);
@@ -173,7 +208,9 @@ fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
     let rows: Vec<_> = shapes
         .iter()
         .enumerate()
-        .map(|(i, s)| (s.0, s.5, rates[2 + 2 * i], rates[3 + 2 * i], gflops[2 + 2 * i], gflops[3 + 2 * i], jobs[2 + 2 * i].1))
+        .map(|(i, s)| {
+            (s.0, s.5, rates[2 + 2 * i], rates[3 + 2 * i], gflops[2 + 2 * i], gflops[3 + 2 * i], jobs[2 + 2 * i].1)
+        })
         .collect();
     if a.json {
         let v: Vec<_> = rows
@@ -185,7 +222,10 @@ fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
                     "fraction_of_one_core_roofline": f1 / g1, "fraction_of_two_core_roofline": f2 / g2})
             })
             .collect();
-        outln!("{}", serde_json::json!({"gemm_256_gflops_one_core": g1, "gemm_256_gflops_two_cores": g2, "updates": v}))?;
+        outln!(
+            "{}",
+            serde_json::json!({"gemm_256_gflops_one_core": g1, "gemm_256_gflops_two_cores": g2, "updates": v})
+        )?;
     } else {
         outln!("GEMM roofline (256^3 sgemm): one core {g1:.1} GFLOP/s, two cores {g2:.1} GFLOP/s")?;
         outln!("(medians of 5 alternating slices; every update shape on 1 and 2 threads)")?;

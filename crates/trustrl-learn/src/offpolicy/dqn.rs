@@ -406,8 +406,11 @@ impl DqnRun {
             // The online network stays on this thread, whose optimizer writes its weights (a
             // network read on both cores and written on one moves its cache lines every step);
             // the target's weights change only between training phases.
-            let (q_all, q_next) =
-                trustrl_nn::join(team.as_deref(), move || q.forward(ws_q, mb_obs), move || target.forward(ws_t, mb_next));
+            let (q_all, q_next) = trustrl_nn::join(
+                team.as_deref(),
+                move || q.forward(ws_q, mb_obs),
+                move || target.forward(ws_t, mb_next),
+            );
             let (q_next, q_all) = (q_next?, q_all?);
             // Targets, without gradient: r + γ (1 − terminated) Q_target(s', a*).
             let online_next = if c.double_dqn { Some(agent.q.forward(&mut s.ws_q2, &s.mb_next)?) } else { None };
