@@ -800,7 +800,11 @@ impl SacRun {
         // 5. Targets.
         self.updates += 1;
         if self.updates.is_multiple_of(c.target_update_interval as u64) {
-            agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
+            // Each critic's target on the thread that updated it, where its weights are cached.
+            for_each_critic(&mut agent.critics, team, |cr| {
+                cr.polyak(c.tau);
+                Ok(())
+            })?;
             if let Some(cost) = &mut agent.cost {
                 cost.critic.polyak(c.tau);
             }

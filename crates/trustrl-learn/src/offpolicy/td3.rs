@@ -463,7 +463,11 @@ impl Td3Run {
         }
         agent.actor.backward(&mut s.ws_pi, &s.d_out, Some(&mut s.grads), None)?;
         agent.adam_actor.step_on(team, &mut agent.actor.params, &s.grads);
-        agent.critics.iter_mut().for_each(|cr| cr.polyak(c.tau));
+        // Each critic's target on the thread that updated it, where its weights are cached.
+        for_each_critic(&mut agent.critics, team, |cr| {
+            cr.polyak(c.tau);
+            Ok(())
+        })?;
         polyak_update(&mut agent.actor_target.params, &agent.actor.params, c.tau);
         Ok(true)
     }
