@@ -29,6 +29,20 @@ pub struct MatRef<'a, T> {
     pub cs: usize,
 }
 
+impl<T> MatRef<'_, T> {
+    /// The transposed view (no copy).
+    fn t(self) -> Self {
+        MatRef { data: self.data, rs: self.cs, cs: self.rs }
+    }
+}
+
+/// How a product with few rows or columns is computed (see [`gemm`]'s dispatch).
+#[derive(Clone, Copy)]
+enum Few {
+    Dots,
+    Rows,
+}
+
 #[cfg(test)]
 impl<T: Float> MatRef<'_, T> {
     fn at(&self, r: usize, c: usize) -> T {
@@ -150,44 +164,26 @@ fn gemm_isa<T: Float>(
         rows == 0 || cols == 0 || (rows - 1) * v.rs + (cols - 1) * v.cs < v.data.len()
     };
     assert!(fits(&a, m, k) && fits(&b, k, n) && (m - 1) * ldc + n <= c.len(), "gemm: view too short");
-    // A product with very few columns (an output layer of width 1 or 2, a critic's input gradient)
-    // whose A rows are contiguous is a handful of dot products per row: no tile padding, and B's
-    // few columns are the only thing packed.
-    // A product with very few rows (acting on one observation) whose B columns are contiguous is
-    // the same thing transposed: Cᵀ = Bᵀ·Aᵀ, a few dot products per row of Bᵀ. Packing B for
-    // the tiled kernel would cost more than the product.
-    let thin_shape = if n <= THIN && k >= 16 && a.cs == 1 {
-        Some((m, n, a, b, ldc, 1))
+    // Products with at most THIN rows or columns skip the tiles (see the module docs):
+    // - few columns, contiguous A rows (an output layer, a critic's input gradient): dot products;
+    // - few rows, contiguous B columns (acting on one observation): the same, transposed (packing
+    //   B for the tiles would cost more than the product);
+    // - few rows, contiguous B rows (an output layer's weight gradient), or few columns,
+    //   contiguous A columns (a 4-input first layer's): accumulated row updates.
+    let few = if n <= THIN && k >= 16 && a.cs == 1 {
+        Some((Few::Dots, false))
     } else if m <= THIN && k >= 16 && b.rs == 1 {
-        Some((n, m, MatRef { data: b.data, rs: b.cs, cs: b.rs }, MatRef { data: a.data, rs: a.cs, cs: a.rs }, 1, ldc))
-    } else {
-        None
-    };
-    if let Some((m, n, a, b, rsc, csc)) = thin_shape {
-        #[cfg(target_arch = "x86_64")]
-        if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
-            // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
-            unsafe {
-                let s32 = &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>);
-                let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
-                let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
-                let c32 = &mut *(c as *mut [T] as *mut [f32]);
-                return thin_avx2(s32, m, k, n, a32, b32, c32, (rsc, csc), accumulate);
-            }
-        }
-        return thin(scratch, m, k, n, a, b, c, (rsc, csc), accumulate);
-    }
-    // A product with very few rows whose B rows are contiguous (an output layer's weight
-    // gradient), or very few columns whose A columns are (a 4-input first layer's), is a few
-    // accumulated row updates; the tiled kernel would pad it to a whole tile.
-    let axpy_shape = if m <= THIN && b.cs == 1 {
-        Some((m, n, a, b, ldc, 1))
+        Some((Few::Dots, true))
+    } else if m <= THIN && b.cs == 1 {
+        Some((Few::Rows, false))
     } else if n <= THIN && a.rs == 1 {
-        Some((n, m, MatRef { data: b.data, rs: b.cs, cs: b.rs }, MatRef { data: a.data, rs: a.cs, cs: a.rs }, 1, ldc))
+        Some((Few::Rows, true))
     } else {
         None
     };
-    if let Some((m, n, a, b, rsc, csc)) = axpy_shape {
+    if let Some((kind, transposed)) = few {
+        // Cᵀ = Bᵀ·Aᵀ, written back transposed.
+        let (m, n, a, b, rc) = if transposed { (n, m, b.t(), a.t(), (1, ldc)) } else { (m, n, a, b, (ldc, 1)) };
         #[cfg(target_arch = "x86_64")]
         if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
             // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
@@ -196,22 +192,23 @@ fn gemm_isa<T: Float>(
                 let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
                 let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
                 let c32 = &mut *(c as *mut [T] as *mut [f32]);
-                return rows_axpy_fma(s32, m, k, n, a32, b32, c32, (rsc, csc), accumulate);
+                return match kind {
+                    Few::Dots => thin_avx2(s32, m, k, n, a32, b32, c32, rc, accumulate),
+                    Few::Rows => rows_axpy_fma(s32, m, k, n, a32, b32, c32, rc, accumulate),
+                };
             }
         }
-        return rows_axpy(scratch, m, k, n, a, b, c, (rsc, csc), accumulate);
+        return match kind {
+            Few::Dots => thin(scratch, m, k, n, a, b, c, rc, accumulate),
+            Few::Rows => rows_axpy(scratch, m, k, n, a, b, c, rc, accumulate),
+        };
     }
     // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
     // width 1 or 2) computing Cᵀ = Bᵀ·Aᵀ wastes far less.
     let (mr, nr) = tile_shape::<T>(isa);
     let padded = |m: usize, n: usize| m.div_ceil(mr) * mr * n.div_ceil(nr) * nr;
-    let (m, n, a, b, rsc, csc) = if padded(n, m) < padded(m, n) {
-        let at = MatRef { data: a.data, rs: a.cs, cs: a.rs };
-        let bt = MatRef { data: b.data, rs: b.cs, cs: b.rs };
-        (n, m, bt, at, 1, ldc)
-    } else {
-        (m, n, a, b, ldc, 1)
-    };
+    let (m, n, a, b, rsc, csc) =
+        if padded(n, m) < padded(m, n) { (n, m, b.t(), a.t(), 1, ldc) } else { (m, n, a, b, ldc, 1) };
     let ldc = rsc;
     let cp = c.as_mut_ptr();
     #[cfg(target_arch = "x86_64")]
@@ -767,7 +764,7 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     if s.bpack.len() < need_b {
         s.bpack.resize(need_b, T::ZERO);
     }
-    let bt = MatRef { data: b.data, rs: b.cs, cs: b.rs };
+    let bt = b.t();
     for q in (0..np).filter(|&q| !b_direct(q)) {
         pack::<T, NR>(&mut s.bpack[q * k * NR..(q + 1) * k * NR], &bt, q * NR, NR.min(n - q * NR), 0, k);
     }
