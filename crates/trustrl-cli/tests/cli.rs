@@ -99,6 +99,9 @@ fn bad_arguments_exit_2_with_one_line_past_the_parser() {
     for args in [
         &["bench", "env", "CartPole-v9"][..],
         &["bench", "env", "CartPole-v1", "--envs", "0"],
+        &["bench", "nn", "--seconds", "0"],
+        &["bench", "offpolicy", "--seconds", "NaN"],
+        &["bench", "offpolicy", "--batch", "0"],
         &["check-parity", "/no/such/file.json"],
     ] {
         let o = trustrl(args);

@@ -66,3 +66,23 @@ fn sac_td3_and_ddpg_do_not_depend_on_the_threads() {
         );
     }
 }
+
+#[test]
+fn a_thread_count_out_of_range_is_refused_with_its_key() {
+    for (algo, env) in [
+        ("ppo", "CartPole-v1"),
+        ("a2c", "CartPole-v1"),
+        ("dqn", "CartPole-v1"),
+        ("sac", "Pendulum-v1"),
+        ("td3", "Pendulum-v1"),
+        ("ddpg", "Pendulum-v1"),
+    ] {
+        for bad in [0, 65] {
+            let toml =
+                format!("env = \"{env}\"\nalgo = \"{algo}\"\ntotal_timesteps = 1000\n[{algo}]\nthreads = {bad}\n");
+            let e =
+                TrainConfig::from_toml(&toml, &[]).err().unwrap_or_else(|| panic!("{algo}: threads = {bad} accepted"));
+            assert!(e.to_string().contains(&format!("{algo}.threads")), "{algo}: {e}");
+        }
+    }
+}

@@ -74,12 +74,6 @@ pub fn gemm_job(team: Option<Arc<Team>>, n: usize) -> (impl FnMut(), f64) {
     (job, 2.0 * (n * n * n) as f64)
 }
 
-/// GFLOP/s of a square `n³` product with the engine's GEMM on one thread, over about `seconds`.
-pub fn gemm_gflops(n: usize, seconds: f64) -> f64 {
-    let (mut job, flops) = gemm_job(None, n);
-    alternate(&mut [&mut job], 5, seconds / 5.0)[0] * flops / 1e9
-}
-
 /// One network trained on a fixed batch: its workspace, gradients and Adam.
 struct Trained {
     net: Mlp<f32>,
@@ -184,19 +178,4 @@ pub fn update_job(
         }
     };
     (job, flops)
-}
-
-/// Times MSE + Adam updates of one MLP with these sizes and activations for about `seconds` on one
-/// thread.
-pub fn update_bench(name: &str, sizes: &[usize], acts: &[Activation], batch: usize, seconds: f64) -> UpdateBench {
-    let (mut job, flops) = update_job(Shape::Single, sizes, acts, None, batch, 1);
-    let ups = alternate(&mut [&mut job], 5, seconds / 5.0)[0];
-    UpdateBench {
-        name: name.to_string(),
-        threads: 1,
-        batch,
-        updates_per_s: ups,
-        flops_per_update: flops,
-        gflops: ups * flops / 1e9,
-    }
 }

@@ -194,13 +194,13 @@ fn gemm_isa<T: Float>(
                 let c32 = &mut *(c as *mut [T] as *mut [f32]);
                 return match kind {
                     Few::Dots => thin_avx2(s32, m, k, n, a32, b32, c32, rc, accumulate),
-                    Few::Rows => rows_axpy_fma(s32, m, k, n, a32, b32, c32, rc, accumulate),
+                    Few::Rows => rows_axpy_fma(m, k, n, a32, b32, c32, rc, accumulate),
                 };
             }
         }
         return match kind {
             Few::Dots => thin(scratch, m, k, n, a, b, c, rc, accumulate),
-            Few::Rows => rows_axpy(scratch, m, k, n, a, b, c, rc, accumulate),
+            Few::Rows => rows_axpy(m, k, n, a, b, c, rc, accumulate),
         };
     }
     // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
@@ -392,7 +392,6 @@ unsafe fn thin_avx2(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn rows_axpy<T: Float>(
-    s: &mut GemmScratch<T>,
     m: usize,
     k: usize,
     n: usize,
@@ -403,22 +402,14 @@ fn rows_axpy<T: Float>(
     accumulate: bool,
 ) {
     // The row count is a constant inside, so that the accumulators stay in registers.
-    match m {
-        1 => rows_block::<T, 1>(s, k, n, a, b, c, rc, accumulate),
-        2 => rows_block::<T, 2>(s, k, n, a, b, c, rc, accumulate),
-        3 => rows_block::<T, 3>(s, k, n, a, b, c, rc, accumulate),
-        _ => {
-            for r0 in (0..m).step_by(4) {
-                let a = MatRef { data: &a.data[r0 * a.rs..], rs: a.rs, cs: a.cs };
-                let rows = (m - r0).min(4);
-                let c = &mut c[r0 * rc.0..];
-                match rows {
-                    1 => rows_block::<T, 1>(s, k, n, a, b, c, rc, accumulate),
-                    2 => rows_block::<T, 2>(s, k, n, a, b, c, rc, accumulate),
-                    3 => rows_block::<T, 3>(s, k, n, a, b, c, rc, accumulate),
-                    _ => rows_block::<T, 4>(s, k, n, a, b, c, rc, accumulate),
-                }
-            }
+    for r0 in (0..m).step_by(4) {
+        let a = MatRef { data: &a.data[r0 * a.rs..], rs: a.rs, cs: a.cs };
+        let c = &mut c[r0 * rc.0..];
+        match (m - r0).min(4) {
+            1 => rows_block::<T, 1>(k, n, a, b, c, rc, accumulate),
+            2 => rows_block::<T, 2>(k, n, a, b, c, rc, accumulate),
+            3 => rows_block::<T, 3>(k, n, a, b, c, rc, accumulate),
+            _ => rows_block::<T, 4>(k, n, a, b, c, rc, accumulate),
         }
     }
 }
@@ -427,7 +418,6 @@ fn rows_axpy<T: Float>(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn rows_block<T: Float, const R: usize>(
-    _s: &mut GemmScratch<T>,
     k: usize,
     n: usize,
     a: MatRef<'_, T>,
@@ -475,7 +465,6 @@ fn rows_block<T: Float, const R: usize>(
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
 unsafe fn rows_axpy_fma(
-    _s: &mut GemmScratch<f32>,
     m: usize,
     k: usize,
     n: usize,

@@ -102,11 +102,6 @@ impl<T: Float> Workspace<T> {
         self.act_ptrs = Vec::with_capacity(self.acts.len());
         self.team = team;
     }
-
-    /// The team set by [`Workspace::set_team`].
-    pub fn team(&self) -> Option<&Arc<Team>> {
-        self.team.as_ref()
-    }
 }
 
 impl<T: Float> Mlp<T> {
