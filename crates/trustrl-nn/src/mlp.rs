@@ -67,10 +67,12 @@ pub struct Workspace<T: Float> {
     act_ptrs: Vec<Shared<*mut T>>,
 }
 
-/// Smallest batch whose passes are split over a workspace's team. Splitting one network's passes
-/// makes both cores read its weights, so every optimizer step then moves the weights' cache lines
-/// between the cores; below a few hundred FLOPs per weight (batch 64: 2.5× slower Adam steps in
-/// DQN) that costs more than the second core saves.
+/// Smallest batch whose passes are split over a workspace's team (by rows forward, by tiles of
+/// each product backward). Splitting one network's passes makes both cores read its weights, so
+/// every optimizer step then moves the weights' cache lines between the cores; below a few hundred
+/// FLOPs per weight (batch 64: 2.5× slower Adam steps in DQN) that costs more than the second core
+/// saves. At any batch, a large layer's weight and input gradients are computed side by side (see
+/// [`Mlp::backward`]), which reads no weight on the second core.
 pub const SPLIT_MIN_BATCH: usize = 128;
 
 /// Rows `[r0, r1)` of part `p` of `parts` over `batch` rows, in multiples of 8 (so that no part is
@@ -86,6 +88,12 @@ impl<T: Float> Workspace<T> {
     /// Largest batch this workspace holds.
     pub fn capacity(&self) -> usize {
         self.capacity
+    }
+
+    /// The output of the last [`Mlp::forward`] on this workspace (`batch × output_dim`).
+    pub fn output(&self) -> &[T] {
+        let last = self.acts.last().map_or(&[][..], |a| &a[..]);
+        &last[..last.len() / self.capacity.max(1) * self.batch]
     }
 
     /// Splits this workspace's large products over `team` (or runs them on the calling thread
@@ -265,7 +273,8 @@ impl<T: Float> Mlp<T> {
     ///
     /// Writes `∂L/∂params` into `grads` (overwriting; same layout as `params`) when given, and
     /// `∂L/∂input` into `dx` when given (what an actor trained through a critic needs). Allocates
-    /// nothing.
+    /// nothing. With a team on `ws`, a layer whose products reach [`crate::gemm::SPLIT_FLOPS`]
+    /// computes its weight gradient on a worker while this thread computes its input gradient.
     pub fn backward(
         &self,
         ws: &mut Workspace<T>,
@@ -287,7 +296,13 @@ impl<T: Float> Mlp<T> {
         if dx.as_ref().is_some_and(|d| d.len() != batch * self.input_dim()) {
             return Err(NnError::Shape(format!("dx must have {} values", batch * self.input_dim())));
         }
-        let Workspace { acts, grad_a, grad_b, gemm: scratch, team, .. } = ws;
+        let Workspace { acts, grad_a, grad_b, gemm: scratch, team, part_scratch, .. } = ws;
+        // A large layer's two gradient products (∂W, ∂input) run side by side on a team, each whole
+        // on one thread: the result is the same, and only the layer's input and ∂Z are read on
+        // both cores (splitting each product would share the weights too, and at small batches
+        // every optimizer step would then move them between the cores). Products computed alone
+        // are split over the team at large batches.
+        let pair = team.as_deref().filter(|t| t.threads() > 1);
         let team = team.as_deref().filter(|_| batch >= SPLIT_MIN_BATCH);
         // `cur` holds ∂L/∂(layer output after activation), then in place ∂L/∂(pre-activation).
         let (mut cur, mut next) = (&mut grad_a[..], &mut grad_b[..]);
@@ -308,14 +323,13 @@ impl<T: Float> Mlp<T> {
                     }
                 },
             );
-            let input = &acts[l][..batch * i];
-            if let Some(g) = grads.as_deref_mut() {
+            let (input, dz) = (&acts[l][..batch * i], &*dz);
+            // dW[o×i] = dZᵀ[o×batch] · input[batch×i], and the bias gradient (column sums of dZ).
+            let weight_grads = |g: &mut [T], scratch: &mut GemmScratch<T>, team: Option<&Team>| {
                 let (gw, gb) = g[layer.weight..layer.bias + o].split_at_mut(i * o);
-                // dW[o×i] = dZᵀ[o×batch] · input[batch×i]
-                let dzt = MatRef { data: &*dz, rs: 1, cs: o };
+                let dzt = MatRef { data: dz, rs: 1, cs: o };
                 gemm_on(team, scratch, o, batch, i, dzt, MatRef { data: input, rs: i, cs: 1 }, gw, i, false);
                 gb.fill(T::ZERO);
-                let dz = &*dz;
                 crate::float::wide(
                     #[inline(always)]
                     || {
@@ -324,28 +338,29 @@ impl<T: Float> Mlp<T> {
                         }
                     },
                 );
-            }
+            };
             // dInput[batch×i] = dZ[batch×o] · W[o×i]: into `next` for the layer below, or into `dx`.
             let w = &self.params[layer.weight..layer.weight + i * o];
-            let dst: &mut [T] = if l > 0 {
-                &mut next[..batch * i]
-            } else if let Some(d) = dx.as_deref_mut() {
-                d
-            } else {
-                break;
+            let input_grads = |dst: &mut [T], scratch: &mut GemmScratch<T>, team: Option<&Team>| {
+                let (dzr, wr) = (MatRef { data: dz, rs: o, cs: 1 }, MatRef { data: w, rs: i, cs: 1 });
+                gemm_on(team, scratch, batch, o, i, dzr, wr, dst, i, false);
             };
-            gemm_on(
-                team,
-                scratch,
-                batch,
-                o,
-                i,
-                MatRef { data: &*dz, rs: o, cs: 1 },
-                MatRef { data: w, rs: i, cs: 1 },
-                dst,
-                i,
-                false,
-            );
+            let dst: Option<&mut [T]> = if l > 0 { Some(&mut next[..batch * i]) } else { dx.as_deref_mut() };
+            match (grads.as_deref_mut(), dst, pair) {
+                (Some(g), Some(dst), Some(pair)) if 2 * batch * i * o >= crate::gemm::SPLIT_FLOPS => {
+                    let s1 = &mut part_scratch[1];
+                    pair.join(|| input_grads(dst, scratch, None), || weight_grads(g, s1, None));
+                }
+                (g, dst, _) => {
+                    if let Some(g) = g {
+                        weight_grads(g, scratch, team);
+                    }
+                    match dst {
+                        Some(dst) => input_grads(dst, scratch, team),
+                        None => break,
+                    }
+                }
+            }
             std::mem::swap(&mut cur, &mut next);
         }
         Ok(())

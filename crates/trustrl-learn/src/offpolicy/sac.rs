@@ -667,8 +667,19 @@ impl SacRun {
         buf.sample(&mut self.rng, &mut s.idx);
         buf.gather(&s.idx, &mut s.obs, &mut s.act, &mut s.next);
 
+        // The actor's passes on s and s' side by side (the noise is drawn after both, in the same
+        // order as one after the other, so the result does not depend on the threads).
+        let team = agent.team.as_deref();
+        let actor = &agent.actor;
+        let (pi, next) = trustrl_nn::join(
+            team,
+            || actor.forward(&mut s.ws_pi, &s.obs).map(|_| ()),
+            || actor.forward(&mut s.ws_next, &s.next).map(|_| ()),
+        );
+        pi?;
+        next?;
         // 1. a_π ~ π(·|s), and α.
-        let out = agent.actor.forward(&mut s.ws_pi, &s.obs)?;
+        let out = s.ws_pi.output();
         let mut mean_logp = 0.0f64;
         for j in 0..b {
             s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
@@ -685,7 +696,7 @@ impl SacRun {
             agent.adam_alpha.step(&mut agent.log_alpha, &[g as f32]);
         }
         // 2. Soft targets from a' ~ π(·|s').
-        let out_next = agent.actor.forward(&mut s.ws_next, &s.next)?;
+        let out_next = s.ws_next.output();
         for j in 0..b {
             s.eps.iter_mut().for_each(|e| *e = trustrl_nn::normal(&mut self.rng) as f32);
             let row = &out_next[j * 2 * a..(j + 1) * 2 * a];
@@ -695,7 +706,6 @@ impl SacRun {
         critic_input(&s.next, &s.a_next, d, a, &mut s.x_next);
         critic_input(&s.obs, &s.act, d, a, &mut s.x);
         critic_input(&s.obs, &s.a_pi, d, a, &mut s.x_pi);
-        let team = agent.team.as_deref();
         let x_next = &s.x_next;
         for_each_critic(&mut agent.critics, team, |cr| cr.target_q(x_next))?;
         // RCPO: λ·Q_risk(s, a) of the batch's actions comes off the reward; λ's step follows.
