@@ -423,8 +423,20 @@ impl Td3Run {
         buf.sample(&mut self.rng, &mut s.idx);
         buf.gather(&s.idx, &mut s.obs, &mut s.act, &mut s.next);
         self.updates += 1;
+        let policy_step = self.updates.is_multiple_of(c.policy_delay as u64);
+        let team = agent.team.as_deref();
+        // The target actor on s' and, on a policy step, the actor on s (its weights are those
+        // before this step's critic update either way), side by side.
+        let (actor, actor_target) = (&agent.actor, &agent.actor_target);
+        let (next, pi) = trustrl_nn::join(
+            team.filter(|_| policy_step),
+            || actor_target.forward(&mut s.ws_t, &s.next).map(|_| ()),
+            || if policy_step { actor.forward(&mut s.ws_pi, &s.obs).map(|_| ()) } else { Ok(()) },
+        );
+        next?;
+        pi?;
         // 1–2. Smoothed target actions and clipped double-Q targets.
-        let y_next = agent.actor_target.forward(&mut s.ws_t, &s.next)?;
+        let y_next = s.ws_t.output();
         let (sig, clip) = (c.target_policy_noise, c.target_noise_clip as f32);
         for (an, &yn) in s.a_next.iter_mut().zip(y_next) {
             let noise =
@@ -433,7 +445,6 @@ impl Td3Run {
         }
         critic_input(&s.next, &s.a_next, d, a, &mut s.x_next);
         critic_input(&s.obs, &s.act, d, a, &mut s.x);
-        let team = agent.team.as_deref();
         let x_next = &s.x_next;
         for_each_critic(&mut agent.critics, team, |cr| cr.target_q(x_next))?;
         for j in 0..b {
@@ -445,11 +456,11 @@ impl Td3Run {
         let (x, y) = (&s.x, &s.y);
         for_each_critic(&mut agent.critics, team, |cr| cr.update(x, y, 1.0))?;
         stats.critic_loss += agent.critics.iter().map(|cr| cr.loss).sum::<f64>();
-        if !self.updates.is_multiple_of(c.policy_delay as u64) {
+        if !policy_step {
             return Ok(false);
         }
         // 4. Actor: −mean Q_1(s, tanh(μ(s))), through the critic's input gradient.
-        let y_pi = agent.actor.forward(&mut s.ws_pi, &s.obs)?;
+        let y_pi = s.ws_pi.output();
         s.a_pi.iter_mut().zip(y_pi).for_each(|(ap, &v)| *ap = v.tanh());
         critic_input(&s.obs, &s.a_pi, d, a, &mut s.x_pi);
         let q1 = &mut agent.critics[0];
