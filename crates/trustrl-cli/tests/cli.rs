@@ -100,6 +100,8 @@ fn bad_arguments_exit_2_with_one_line_past_the_parser() {
         &["bench", "env", "CartPole-v9"][..],
         &["bench", "env", "CartPole-v1", "--envs", "0"],
         &["bench", "nn", "--seconds", "0"],
+        &["bench", "nn", "--seconds", "inf"],
+        &["bench", "offpolicy", "--seconds", "inf"],
         &["bench", "offpolicy", "--seconds", "NaN"],
         &["bench", "offpolicy", "--batch", "0"],
         &["check-parity", "/no/such/file.json"],

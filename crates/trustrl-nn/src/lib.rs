@@ -16,8 +16,10 @@
 //! [`clip_grad_norm_on`]) split work over: GEMM products by blocks of output tiles, forward passes
 //! by rows, optimizer passes by fixed blocks of parameters; learners run independent networks side
 //! by side with [`join`]. Every split leaves each value's arithmetic as on one thread, so results
-//! are bitwise the same on any team (`tests/threads.rs`). Splits happen only where they pay (at
-//! least [`gemm::SPLIT_FLOPS`] per product and [`SPLIT_MIN_BATCH`] rows).
+//! are bitwise the same on any team (`tests/threads.rs`). Splits happen only where they pay: a
+//! product is split at [`gemm::SPLIT_FLOPS`] and [`SPLIT_MIN_BATCH`] rows; at any batch, a layer
+//! whose products reach [`gemm::SPLIT_FLOPS`] computes its weight and input gradients side by side
+//! ([`Mlp::backward`]).
 //!
 //! GEMM: [`gemm`], our own register-tiled kernel (AVX-512 or AVX2+FMA, chosen at run time). Both
 //! pure-Rust GEMM crates measured here (`matrixmultiply` 0.3, `gemm` 0.19; 69–75 GFLOP/s

@@ -89,8 +89,8 @@ fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
     use trustrl_learn::offpolicy::sac::{Sac, SacConfig, SacRun};
     use trustrl_learn::offpolicy::td3::{DdpgConfig, Td3, Td3Config, Td3Run};
     use trustrl_nn::bench::{alternate, gemm_job};
-    if a.seconds.is_nan() || a.seconds <= 0.0 || a.width == 0 || a.batch == 0 {
-        return usage("--seconds, --width and --batch must be positive");
+    if !(a.seconds.is_finite() && a.seconds > 0.0) || a.width == 0 || a.batch == 0 {
+        return usage("--seconds (finite), --width and --batch must be positive");
     }
     let pendulum = trustrl_env::EnvMaker::builtin("Pendulum-v1".into())?;
     let (mut roof1, gemm_flops) = gemm_job(None, 256);
@@ -170,8 +170,8 @@ fn bench_offpolicy(a: OffArgs) -> anyhow::Result<ExitCode> {
 fn bench_nn(a: NnArgs) -> anyhow::Result<ExitCode> {
     use trustrl_nn::bench::{alternate, gemm_job, update_job, Shape};
     use trustrl_nn::Activation::{Identity, Relu, Tanh};
-    if a.seconds.is_nan() || a.seconds <= 0.0 {
-        return usage("--seconds must be positive");
+    if !(a.seconds.is_finite() && a.seconds > 0.0) {
+        return usage("--seconds must be positive and finite");
     }
     // Each learner's update shape (SAC's, TD3's and DDPG's are in `bench offpolicy`).
     // (name, shape, sizes, activations, the second network's sizes, batch)
