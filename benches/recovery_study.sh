@@ -8,7 +8,12 @@
 # $OUT/<env>: study.md (the tables), study.json, study.png, catastrophes.png, ratio.png.
 # Usage: SEEDS=10 JOBS=2 OUT=runs/recovery-study ENVS="nav1 nav2 maze" bash benches/recovery_study.sh [study options...]
 # e.g. `--reuse` to keep the finished runs of an interrupted study, `--episodes 300` to count
-# only the first 300 episodes (the paper's navigation plots).
+# only the first 300 episodes (the paper's navigation plots). NICE (default 10) is the study's
+# niceness: 19 lets foreground work take the cores (results do not depend on it).
+# The grid is 180 runs, more CPU-hours than one sitting here: with ARCHIVE=benches/results/recovery-study
+# the runs kept there (benches/study_archive.sh) are unpacked into $OUT first and reused, and the
+# finished ones are packed back after each environment (run `bash benches/study_archive.sh pack
+# $OUT/<env> $ARCHIVE/<env>` by hand to keep those of an interrupted study).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seeds=${SEEDS:-10}
@@ -36,6 +41,15 @@ for e in $envs; do
   done
   echo "== $e: ${configs[*]}"
   start=$(date +%s)
-  nice -n 10 "$bin" study "${configs[@]}" --seeds "$seeds" --jobs "$jobs" --out "$out/$e" "$@"
+  reuse=()
+  if [[ -n ${ARCHIVE:-} ]]; then
+    mkdir -p "$out/$e"
+    [[ -d $ARCHIVE/$e ]] && bash benches/study_archive.sh unpack "$ARCHIVE/$e" "$out/$e"
+    reuse=(--reuse)
+  fi
+  status=0
+  nice -n "${NICE:-10}" "$bin" study "${configs[@]}" --seeds "$seeds" --jobs "$jobs" --out "$out/$e" "${reuse[@]}" "$@" || status=$?
+  [[ -n ${ARCHIVE:-} ]] && bash benches/study_archive.sh pack "$out/$e" "$ARCHIVE/$e"
   echo "== $e: $(($(date +%s) - start)) s"
+  [[ $status == 0 ]] || exit "$status"
 done
