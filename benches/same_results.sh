@@ -4,6 +4,7 @@
 # the working tree's, same seed, and compares metrics.csv (every column both have, but the
 # wall-clock rate), evaluations.csv and the exported policy bytes.
 # Usage: bash benches/same_results.sh [BASE_REV] [CONFIG...]   (default: HEAD~1, every config)
+# BASE_BIN=path/to/trustrl uses that binary as the base instead of building BASE_REV.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 base=${1:-HEAD~1}
@@ -12,8 +13,10 @@ configs=("$@")
 [ ${#configs[@]} -eq 0 ] && configs=(configs/*.toml)
 scratch=$(mktemp -d)
 trap 'git worktree remove --force "$scratch/src" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
-git worktree add --detach "$scratch/src" "$base" >/dev/null
-(cd "$scratch/src" && cargo build --release -q -p trustrl-cli)
+if [ -z "${BASE_BIN:-}" ]; then
+  git worktree add --detach "$scratch/src" "$base" >/dev/null
+  (cd "$scratch/src" && cargo build --release -q -p trustrl-cli)
+fi
 cargo build --release -q -p trustrl-cli
 for c in "${configs[@]}"; do
   n=$(basename "$c" .toml)
@@ -31,7 +34,7 @@ PY
 )
   for side in base new; do
     bin=target/release/trustrl
-    [ $side = base ] && bin="$scratch/src/target/release/trustrl"
+    [ $side = base ] && bin="${BASE_BIN:-$scratch/src/target/release/trustrl}"
     "$bin" train "$c" --out "$scratch/out/$side/$n" --set total_timesteps="$steps" --set eval_freq=4000 \
       --set checkpoint_freq=0 >/dev/null 2>&1
   done

@@ -203,12 +203,29 @@ fn gemm_isa<T: Float>(
             Few::Rows => rows_axpy(m, k, n, a, b, c, rc, accumulate),
         };
     }
-    // Tiles pad m to a multiple of MR and n to one of NR; for thin products (an output layer of
-    // width 1 or 2) computing Cᵀ = Bᵀ·Aᵀ wastes far less.
+    // C = A·B or Cᵀ = Bᵀ·Aᵀ, whichever costs less (each entry is the same sum either way), in
+    // steps of k of one MR × NR tile:
+    // - every tile takes k steps, and tiles pad m to a multiple of MR and n to one of NR, so a thin
+    //   product (an output layer of width 1 or 2) wastes far less transposed;
+    // - only full tiles of C's own orientation are stored straight into it: the others go
+    //   through a temporary and MR·NR scalar writes, about 3·NR/2 steps (measured: ~21 of AVX2's
+    //   6 × 16), and transposed that is every tile;
+    // - B's panels are packed unless its rows are contiguous, about k steps each.
+    // Counting only the padding had a 4-input first layer and a 2-output layer's input gradient
+    // computed transposed, 3–5× slower, and TD3's 400 × 300 products up to 13 % slower (AVX2, both
+    // orientations timed alternately).
     let (mr, nr) = tile_shape::<T>(isa);
-    let padded = |m: usize, n: usize| m.div_ceil(mr) * mr * n.div_ceil(nr) * nr;
-    let (m, n, a, b, rsc, csc) =
-        if padded(n, m) < padded(m, n) { (n, m, b.t(), a.t(), 1, ldc) } else { (m, n, a, b, ldc, 1) };
+    let cost = |m: usize, n: usize, b: &MatRef<'_, T>, straight: bool| {
+        let tiles = m.div_ceil(mr) * n.div_ceil(nr);
+        let scattered = if straight { tiles - (m / mr) * (n / nr) } else { tiles };
+        let packed = if b.cs == 1 { usize::from(n % nr != 0) } else { n.div_ceil(nr) };
+        (tiles + packed) * k + scattered * (3 * nr / 2)
+    };
+    let (m, n, a, b, rsc, csc) = if cost(n, m, &a.t(), false) < cost(m, n, &b, true) {
+        (n, m, b.t(), a.t(), 1, ldc)
+    } else {
+        (m, n, a, b, ldc, 1)
+    };
     let ldc = rsc;
     let cp = c.as_mut_ptr();
     #[cfg(target_arch = "x86_64")]
@@ -931,6 +948,53 @@ mod tests {
                     let want: f32 = (0..k).map(|p| av[i * k + p] * bv[j * k + p]).sum();
                     assert_eq!(c[i * n + j], want, "{isa:?} {m}x{k}x{n} ({i},{j})");
                     // small integers: exact
+                }
+            }
+        }
+    }
+
+    /// The tiled products compute every entry as `fma(a_ip, b_pj, ·)` over p from 0, then add it to
+    /// C, whichever orientation (C or Cᵀ) the cost picks: so the choice never changes a result.
+    #[test]
+    fn tiled_products_are_the_same_sum_in_either_orientation() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        // Shapes either orientation wins (AVX2, AVX-512 or the generic tiles), with A or B
+        // transposed as the forward pass (x·Wᵀ), the input gradient (∂Z·W) and the weight gradient
+        // (∂Zᵀ·X) give them.
+        let shapes = [
+            (64, 4, 256, false, true),
+            (64, 256, 256, false, true),
+            (64, 256, 256, false, false),
+            (256, 3, 400, false, true),
+            (40, 64, 64, false, false),
+            (100, 30, 70, true, false),
+            (7, 9, 33, false, false),
+            (13, 5, 70, true, true),
+        ];
+        for isa in available() {
+            let mut s = GemmScratch::<f32>::default();
+            for &(m, k, n, ta, tb) in &shapes {
+                let av: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
+                let bv: Vec<f32> = (0..k * n).map(|_| rnd()).collect();
+                let a =
+                    if ta { MatRef { data: &av[..], rs: 1, cs: m } } else { MatRef { data: &av[..], rs: k, cs: 1 } };
+                let b =
+                    if tb { MatRef { data: &bv[..], rs: 1, cs: k } } else { MatRef { data: &bv[..], rs: n, cs: 1 } };
+                let c0: Vec<f32> = (0..m * n).map(|_| rnd()).collect();
+                for accumulate in [false, true] {
+                    let mut c = c0.clone();
+                    gemm_isa(isa, None, &mut s, m, k, n, a, b, &mut c, n, accumulate);
+                    for i in 0..m {
+                        for j in 0..n {
+                            let sum = (0..k).fold(0.0f32, |acc, p| a.at(i, p).mul_add(b.at(p, j), acc));
+                            let want = if accumulate { c0[i * n + j] + sum } else { sum };
+                            assert_eq!(c[i * n + j].to_bits(), want.to_bits(), "{isa:?} {m}x{k}x{n} ({i},{j})");
+                        }
+                    }
                 }
             }
         }
