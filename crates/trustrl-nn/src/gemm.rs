@@ -218,7 +218,7 @@ fn gemm_isa<T: Float>(
     let cost = |m: usize, n: usize, b: &MatRef<'_, T>, straight: bool| {
         let tiles = m.div_ceil(mr) * n.div_ceil(nr);
         let scattered = if straight { tiles - (m / mr) * (n / nr) } else { tiles };
-        let packed = if b.cs == 1 { usize::from(n % nr != 0) } else { n.div_ceil(nr) };
+        let packed = if b.cs == 1 { usize::from(!n.is_multiple_of(nr)) } else { n.div_ceil(nr) };
         (tiles + packed) * k + scattered * (3 * nr / 2)
     };
     let (m, n, a, b, rsc, csc) = if cost(n, m, &a.t(), false) < cost(m, n, &b, true) {
