@@ -6,7 +6,9 @@
 //! run time) computes each `MR × NR` tile of C, broadcasting single values of A (read in place, any
 //! stride) against rows of B (read in place when contiguous, else packed). Only partial edge blocks
 //! and transposed B are packed, zero-padded, into the caller's scratch; a transposed B (the
-//! forward pass's Wᵀ) is packed by 8 × 8 register transposes.
+//! forward pass's Wᵀ) is packed by 8 × 8 register transposes. Each product is computed as C or as
+//! Cᵀ = Bᵀ·Aᵀ, whichever the cost of padded tiles, packed panels and tiles scattered into C is
+//! lower for; every entry is the same sum either way.
 //!
 //! Products with at most four rows or columns skip the tiles, which would pad them to 8 × 32:
 //! - few columns, contiguous A rows (an output layer): dot products (`thin`);
