@@ -15,9 +15,12 @@
 # Runs already in the archive are left alone (never overwritten). The study's own outputs (study.md,
 # study.json, *.png) are copied too, replacing older ones.
 set -euo pipefail
-mode=${1:?usage: study_archive.sh pack|unpack FROM TO}
-from=${2:?usage: study_archive.sh pack|unpack FROM TO}
-to=${3:?usage: study_archive.sh pack|unpack FROM TO}
+if [[ $# -ne 3 ]]; then
+  echo "usage: study_archive.sh pack|unpack FROM TO" >&2
+  exit 2
+fi
+mode=$1 from=$2 to=$3
+[[ $mode == pack || $mode == unpack ]] || { echo "study_archive.sh: pack or unpack, not $mode" >&2; exit 2; }
 [[ -d $from ]] || { echo "study_archive.sh: $from is not a folder" >&2; exit 2; }
 mkdir -p "$to"
 case $mode in
@@ -84,5 +87,4 @@ case $mode in
     done
     echo "unpacked $n run(s) into $to"
     ;;
-  *) echo "study_archive.sh: pack or unpack, not $mode" >&2; exit 2 ;;
 esac
