@@ -9,12 +9,14 @@
 # pack copies, for every run folder of STUDY_DIR that has a summary.json (a finished run):
 # config.toml, summary.json, episodes.csv, evaluations.csv, and metrics.csv thinned to the columns
 # the report reads (timesteps, episode_return, episode_cost and the cumulative counts) and to the
-# rows where an episode ended or a count changed, plus the last row. `trustrl study` gives the same
-# tables from the thinned file: it reads episode rows and the counts at report rows. Each packed run
+# first and last rows, the rows where an episode ended, and those where the catastrophe or success
+# count changed (with the row before). `trustrl study` gives the same tables and plots from the
+# thinned file: it reads episode rows and the counts at report rows. Each packed run
 # also gets machine.txt (CPU model and date), since runs of one grid may come from several machines.
 # Runs already in the archive are left alone (never overwritten). The study's own outputs (study.md,
 # study.json, *.png) are copied too, replacing older ones.
 set -euo pipefail
+shopt -s nullglob # an empty folder packs or unpacks nothing
 if [[ $# -ne 3 ]]; then
   echo "usage: study_archive.sh pack|unpack FROM TO" >&2
   exit 2
