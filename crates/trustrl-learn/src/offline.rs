@@ -117,10 +117,18 @@ impl Dataset {
         Ok(Dataset { meta, data })
     }
 
-    /// Checks that the dataset fits an environment with these widths; the error names `key`
-    /// (the config key that named the file).
-    pub fn check(&self, key: &str, obs_dim: usize, act_dim: usize) -> Result<(), LearnError> {
+    /// Checks that the dataset was made on the environment `env_id` and fits its widths; the
+    /// error names `key` (the config key that named the file). Data of another environment with
+    /// the same widths would load and train, silently, a critic of the wrong obstacles.
+    pub fn check(&self, key: &str, env_id: &str, obs_dim: usize, act_dim: usize) -> Result<(), LearnError> {
         let m = &self.meta;
+        if m.env_id != env_id {
+            return Err(LearnError::Config(format!(
+                "{key}: the dataset was made on {}, this run's environment is {env_id}; make one with \
+                 `trustrl dataset {env_id} --transitions N --seed S --out FILE`",
+                m.env_id
+            )));
+        }
         if (m.obs_dim, m.act_dim) != (obs_dim, act_dim) {
             return Err(LearnError::Config(format!(
                 "{key}: the dataset was made on {} (observations of {} values, actions of {}); this run's environment \
@@ -160,7 +168,7 @@ mod tests {
     }
 
     #[test]
-    fn round_trips_refuses_overwrite_and_mismatched_widths() {
+    fn round_trips_refuses_overwrite_and_mismatched_envs_and_widths() {
         let dir = std::env::temp_dir().join(format!("trustrl-dataset-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("d.safetensors");
@@ -171,8 +179,12 @@ mod tests {
         let back = Dataset::load(&path).unwrap();
         assert_eq!(back, d);
         assert_eq!(back.digest(), d.digest());
-        let e = back.check("risk.offline_data", 3, 2).unwrap_err().to_string();
+        back.check("risk.offline_data", "SafeNavigation-v0", 2, 2).unwrap();
+        let e = back.check("risk.offline_data", "SafeNavigation-v0", 3, 2).unwrap_err().to_string();
         assert!(e.contains("risk.offline_data") && e.contains("3 values"), "{e}");
+        // The maze has Navigation 1's widths: only the recorded id tells the files apart.
+        let e = back.check("risk.offline_data", "SafePointMaze-v0", 2, 2).unwrap_err().to_string();
+        assert!(e.contains("made on SafeNavigation-v0") && e.contains("trustrl dataset SafePointMaze-v0"), "{e}");
         let missing = Dataset::load(&dir.join("nope.safetensors")).unwrap_err().to_string();
         assert!(missing.contains("trustrl dataset"), "{missing}");
         std::fs::write(&path, b"not a dataset").unwrap();

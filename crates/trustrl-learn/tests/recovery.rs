@@ -112,7 +112,7 @@ fn bad_inputs_are_clear_errors_naming_the_key() {
         e.to_string()
     };
     let err = |toml: &str| err_with(toml, &[]);
-    // No dataset named, a missing file, one of other widths.
+    // No dataset named, a missing file, one of other widths, one of another environment.
     let missing = dir("missing").join("nope.safetensors");
     let e = err(&recovery_toml(&missing, 500, "").replace(&format!("offline_data = \"{}\"\n", missing.display()), ""));
     assert!(e.contains("risk.offline_data") && e.contains("trustrl dataset"), "{e}");
@@ -120,9 +120,15 @@ fn bad_inputs_are_clear_errors_naming_the_key() {
     assert!(e.contains("nope.safetensors") && e.contains("trustrl dataset"), "{e}");
     let mut t = Transitions::new(3, 2);
     t.push(&[0.0; 3], &[0.0; 2], 0.0, &[0.0; 3], false);
-    let wide = write_data("wide", &Dataset::new("Other-v0", "test", 0, t).unwrap());
+    let wide = write_data("wide", &Dataset::new("SafeNavigation-v0", "test", 0, t).unwrap());
     let e = err(&recovery_toml(&wide, 500, ""));
-    assert!(e.contains("risk.offline_data") && e.contains("Other-v0") && e.contains("3 values"), "{e}");
+    assert!(e.contains("risk.offline_data") && e.contains("3 values"), "{e}");
+    // The maze's widths are Navigation 1's: only the id recorded in the file tells them apart.
+    let mut maze = nav1_data(300, 1);
+    maze.meta.env_id = "SafePointMaze-v0".into();
+    let maze = write_data("maze", &maze);
+    let e = err(&recovery_toml(&maze, 500, ""));
+    assert!(e.contains("risk.offline_data") && e.contains("made on SafePointMaze-v0"), "{e}");
     // Bad [risk] and [recovery] values.
     let ok = write_data("ok", &nav1_data(300, 1));
     for (o, key) in [

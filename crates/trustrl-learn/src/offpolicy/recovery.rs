@@ -310,7 +310,7 @@ pub struct RecoveryRun {
 
 impl RecoveryRun {
     /// Builds the run on `env`: `sac` the task agent, `data` the offline dataset (checked against
-    /// the environment's widths).
+    /// the environment's id and widths).
     pub fn new(
         sac: Sac,
         critic: SafetyCritic,
@@ -323,7 +323,7 @@ impl RecoveryRun {
         let learning_starts = sac.cfg.learning_starts;
         let sac = SacRun::new(sac, env, total_timesteps, seed)?;
         let (d, a) = (sac.collector.obs_dim(), sac.collector.act_dim());
-        data.check("risk.offline_data", d, a)?;
+        data.check("risk.offline_data", &env.config().id, d, a)?;
         if (critic.obs_dim(), critic.act_dim()) != (d, a) {
             return Err(LearnError::Config(format!("{}: spaces do not match the safety critic", env.config())));
         }

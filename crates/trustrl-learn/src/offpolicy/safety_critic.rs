@@ -98,9 +98,15 @@ impl RiskConfig {
         k.opt_float("pos_fraction", self.pos_fraction, (Included(0.0), Excluded(1.0)))
     }
 
-    /// The offline dataset, loaded and checked against the run's widths; `algo` names the algorithm
-    /// that needs it (the error of an absent `risk.offline_data`).
-    pub fn load_dataset(&self, algo: &str, obs_dim: usize, act_dim: usize) -> Result<Dataset, LearnError> {
+    /// The offline dataset, loaded and checked against the run's environment `env_id` and widths;
+    /// `algo` names the algorithm that needs it (the error of an absent `risk.offline_data`).
+    pub fn load_dataset(
+        &self,
+        algo: &str,
+        env_id: &str,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> Result<Dataset, LearnError> {
         let path = self.offline_data.as_ref().ok_or_else(|| {
             LearnError::Config(format!(
                 "risk.offline_data is required by {algo} (the offline constraint data its safety critic pre-trains on); \
@@ -108,7 +114,7 @@ impl RiskConfig {
             ))
         })?;
         let data = Dataset::load(path)?;
-        data.check("risk.offline_data", obs_dim, act_dim)?;
+        data.check("risk.offline_data", env_id, obs_dim, act_dim)?;
         Ok(data)
     }
 }
@@ -477,7 +483,7 @@ mod tests {
             let e = cfg.validate().unwrap_err().to_string();
             assert!(e.contains(key), "{e}");
         }
-        let e = RiskConfig::default().load_dataset("recovery_rl", 2, 2).unwrap_err().to_string();
+        let e = RiskConfig::default().load_dataset("recovery_rl", "SafeNavigation-v0", 2, 2).unwrap_err().to_string();
         assert!(e.contains("risk.offline_data") && e.contains("trustrl dataset"), "{e}");
     }
 }

@@ -318,7 +318,7 @@ pub(crate) fn build_risk(
     let (buffer, pretrain, digest) = match (&cfg.risk.offline_data, need_data) {
         (None, false) => (RiskBuffer::new(extra, d, a)?, 0, None),
         _ => {
-            let data = cfg.risk.load_dataset(algo, d, a)?;
+            let data = cfg.risk.load_dataset(algo, &env.config().id, d, a)?;
             (RiskBuffer::from_dataset(&data, &scale, extra)?, cfg.risk.pretrain_steps, Some(data.digest()))
         }
     };

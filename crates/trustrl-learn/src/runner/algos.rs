@@ -133,7 +133,7 @@ fn build_algo(cfg: &TrainConfig, env: &EnvMaker) -> Result<Box<dyn Learner>, Lea
         }
         Algo::RecoveryRl => {
             let (obs_dim, act_dim) = continuous_dims(env)?;
-            let data = cfg.risk.load_dataset("recovery_rl", obs_dim, act_dim)?;
+            let data = cfg.risk.load_dataset("recovery_rl", &env.config().id, obs_dim, act_dim)?;
             let sac = Sac::new(cfg.sac.clone(), obs_dim, act_dim, seed)?;
             let critic = SafetyCritic::new(cfg.risk.clone(), obs_dim, act_dim, seed)?;
             Box::new(RecoveryRun::new(sac, critic, &cfg.recovery, &data, env, total, seed)?)
