@@ -14,10 +14,15 @@ fn train(text: &str, algo: &str, overrides: &[&str]) -> Summary {
     let mut o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     o.push(format!("algo=\"{algo}\""));
     let cfg = TrainConfig::from_toml(text, &o).unwrap();
-    let dir = std::env::temp_dir().join(format!("trustrl-constrained-{algo}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("trustrl-constrained-{algo}-{}-{}", cfg.seed, std::process::id()));
     let s = trustrl_learn::runner::train(&cfg, &dir, |_| {}).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     s
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 #[test]
@@ -26,13 +31,24 @@ fn ppo_lag_and_pid_lag_balance_outside_the_forbidden_region_where_ppo_does_not()
     assert!(ppo.eval_mean_cost > 100.0, "unconstrained PPO should stand in the region: cost {}", ppo.eval_mean_cost);
     assert_eq!((ppo.cost_limit, ppo.lambda), (None, None));
     for algo in ["ppo_lag", "ppo_pid_lag"] {
-        let s = train(PPO, algo, &[]);
+        // A claim over seeds, judged by the median: one seed's deterministic evaluation sometimes
+        // balances on the region's edge (eval cost 40-400 in 5 of 64 runs measured over seeds 0-15,
+        // with either tanh polynomial), which a single-seed test mistakes for a broken method.
+        let runs: Vec<Summary> = (0..5).map(|seed| train(PPO, algo, &[&format!("seed={seed}")])).collect();
+        let ret = median(runs.iter().map(|s| s.eval_mean_return).collect());
+        let cost = median(runs.iter().map(|s| s.eval_mean_cost).collect());
         // Balancing all 500 steps left of x = 1 earns at least 500 · (1 − 0.5/2.4) ≈ 396.
-        assert!(s.eval_mean_return > 450.0, "{algo}: eval return {}", s.eval_mean_return);
-        assert!(s.eval_mean_cost <= 10.0, "{algo}: eval cost {} (limit 5)", s.eval_mean_cost);
-        assert_eq!(s.cost_limit, Some(5.0));
-        let paid = s.training_cost.unwrap();
-        assert!(paid < 0.25 * ppo.training_cost.unwrap(), "{algo}: paid {paid} in training vs PPO's");
+        assert!(ret > 450.0, "{algo}: median eval return {ret} over seeds 0-4");
+        assert!(cost <= 10.0, "{algo}: median eval cost {cost} over seeds 0-4 (limit 5)");
+        for s in &runs {
+            assert_eq!(s.cost_limit, Some(5.0));
+            let paid = s.training_cost.unwrap();
+            assert!(
+                paid < 0.25 * ppo.training_cost.unwrap(),
+                "{algo} seed {}: paid {paid} in training vs PPO's",
+                s.seed
+            );
+        }
     }
 }
 

@@ -16,7 +16,10 @@
 //!   same, transposed;
 //! - few rows, contiguous B rows, or few columns, contiguous A columns (an output or first
 //!   layer's weight gradient): row updates with the tiled kernel's operation order
-//!   (`rows_axpy`), so their values equal the tiles'.
+//!   (`rows_axpy`), so their values equal the tiles';
+//! - products of at most four steps of k (a 4-input first layer's forward pass, a 2-output
+//!   layer's input gradient): the same row updates, B's rows gathered first when strided (64 ×
+//!   2 × 64: 1.22 → 0.6 µs on a Zen 3).
 //!
 //! [`gemm_on`] splits a product over a [`Team`]; see there.
 
@@ -180,6 +183,10 @@ fn gemm_isa<T: Float>(
         Some((Few::Rows, false))
     } else if n <= THIN && a.rs == 1 {
         Some((Few::Rows, true))
+    } else if (1..=THIN).contains(&k) {
+        // Few steps of k (a 4-input first layer's forward pass, a 2-output layer's input
+        // gradient): tiles would spend more on their set-up and stores than on the product.
+        Some((Few::Rows, false))
     } else {
         None
     };
@@ -187,23 +194,41 @@ fn gemm_isa<T: Float>(
         // Cᵀ = Bᵀ·Aᵀ, written back transposed.
         let (m, n, a, b, rc) = if transposed { (n, m, b.t(), a.t(), (1, ldc)) } else { (m, n, a, b, (ldc, 1)) };
         #[cfg(target_arch = "x86_64")]
-        if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic {
-            // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
+        let simd = std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && isa != Isa::Generic;
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        if let Few::Dots = kind {
+            #[cfg(target_arch = "x86_64")]
+            if simd {
+                // SAFETY: T is f32, so these casts are identities; AVX2 and FMA were detected.
+                unsafe {
+                    let s32 = &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>);
+                    let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
+                    let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
+                    let c32 = &mut *(c as *mut [T] as *mut [f32]);
+                    return thin_avx2(s32, m, k, n, a32, b32, c32, rc, accumulate);
+                }
+            }
+            return thin(scratch, m, k, n, a, b, c, rc, accumulate);
+        }
+        // Row updates read B's rows whole: strided ones (a transposed weight) are gathered first.
+        let b = if b.cs == 1 {
+            b
+        } else {
+            gather_rows(&mut scratch.bpack, k, n, &b);
+            MatRef { data: &scratch.bpack[..k * n], rs: n, cs: 1 }
+        };
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: as above.
             unsafe {
-                let s32 = &mut *(scratch as *mut GemmScratch<T> as *mut GemmScratch<f32>);
                 let a32 = MatRef { data: &*(a.data as *const [T] as *const [f32]), rs: a.rs, cs: a.cs };
                 let b32 = MatRef { data: &*(b.data as *const [T] as *const [f32]), rs: b.rs, cs: b.cs };
                 let c32 = &mut *(c as *mut [T] as *mut [f32]);
-                return match kind {
-                    Few::Dots => thin_avx2(s32, m, k, n, a32, b32, c32, rc, accumulate),
-                    Few::Rows => rows_axpy_fma(m, k, n, a32, b32, c32, rc, accumulate),
-                };
+                return rows_axpy_fma(m, k, n, a32, b32, c32, rc, accumulate);
             }
         }
-        return match kind {
-            Few::Dots => thin(scratch, m, k, n, a, b, c, rc, accumulate),
-            Few::Rows => rows_axpy(m, k, n, a, b, c, rc, accumulate),
-        };
+        return rows_axpy(m, k, n, a, b, c, rc, accumulate);
     }
     // C = A·B or Cᵀ = Bᵀ·Aᵀ, whichever costs less (each entry is the same sum either way), in
     // steps of k of one MR × NR tile:
@@ -281,7 +306,7 @@ fn gemm_isa<T: Float>(
         }
         return;
     }
-    driver::<T, 4, 8>(scratch, m, k, n, a, b, cp, ldc, accumulate, kernel_generic::<T, 4, 8>, csc)
+    driver::<T, 4, 8>(scratch, m, k, n, a, b, cp, ldc, accumulate, kernel_generic::<T, 4, 8>, None, csc)
 }
 
 /// Products of at least this many FLOPs (4.2M: a 64 × 256 × 256 product, about 40 µs on one
@@ -301,6 +326,18 @@ fn gather_columns<T: Float>(s: &mut GemmScratch<T>, k: usize, n: usize, b: &MatR
     }
     for j in 0..n {
         for (p, x) in s.bpack[j * k..(j + 1) * k].iter_mut().enumerate() {
+            *x = b.data[p * b.rs + j * b.cs];
+        }
+    }
+}
+
+/// Copies B's `k` rows (each `n` long) contiguously into `dst`, for the row updates.
+fn gather_rows<T: Float>(dst: &mut Vec<T>, k: usize, n: usize, b: &MatRef<'_, T>) {
+    if dst.len() < k * n {
+        dst.resize(k * n, T::ZERO);
+    }
+    for (p, row) in dst[..k * n].chunks_exact_mut(n).enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
             *x = b.data[p * b.rs + j * b.cs];
         }
     }
@@ -530,7 +567,7 @@ unsafe fn rows_avx2<const R: usize>(
     }
     assert!((R - 1) * a.rs + (k - 1) * a.cs < a.data.len() && (k - 1) * b.rs + n <= b.data.len());
     let (pa, pb) = (a.data.as_ptr(), b.data.as_ptr());
-    let mut put = |r: usize, j: usize, v: f32| {
+    let put = |c: &mut [f32], r: usize, j: usize, v: f32| {
         let dst = &mut c[r * rsc + j * csc];
         *dst = if accumulate { *dst + v } else { v };
     };
@@ -547,12 +584,28 @@ unsafe fn rows_avx2<const R: usize>(
                 acc_r[1] = _mm256_fmadd_ps(x, b1, acc_r[1]);
             }
         }
+        if csc == 1 {
+            // Contiguous C rows: stored as vectors (the same values `put` writes).
+            for (r, acc_r) in acc.iter().enumerate() {
+                let dst = &mut c[r * rsc + jb..r * rsc + jb + 16];
+                let d = dst.as_mut_ptr();
+                // SAFETY: `dst` holds these 16 values (the slice index checked it).
+                let (v0, v1) = if accumulate {
+                    (_mm256_add_ps(_mm256_loadu_ps(d), acc_r[0]), _mm256_add_ps(_mm256_loadu_ps(d.add(8)), acc_r[1]))
+                } else {
+                    (acc_r[0], acc_r[1])
+                };
+                _mm256_storeu_ps(d, v0);
+                _mm256_storeu_ps(d.add(8), v1);
+            }
+            continue;
+        }
         for (r, acc_r) in acc.iter().enumerate() {
             let mut t = [0.0f32; 16];
             _mm256_storeu_ps(t.as_mut_ptr(), acc_r[0]);
             _mm256_storeu_ps(t.as_mut_ptr().add(8), acc_r[1]);
             for (i, &v) in t.iter().enumerate() {
-                put(r, jb + i, v);
+                put(c, r, jb + i, v);
             }
         }
     }
@@ -562,7 +615,7 @@ unsafe fn rows_avx2<const R: usize>(
             for p in 0..k {
                 y = (*pa.add(r * a.rs + p * a.cs)).mul_add(*pb.add(p * b.rs + j), y);
             }
-            put(r, j, y);
+            put(c, r, j, y);
         }
     }
 }
@@ -582,7 +635,7 @@ fn tile_shape<T: 'static>(isa: Isa) -> (usize, usize) {
 
 /// A `driver` monomorphized for one micro-kernel, compiled with that kernel's target features.
 macro_rules! simd_driver {
-    ($name:ident, $feature:literal, $mr:literal, $nr:literal, $kernel:ident) => {
+    ($name:ident, $feature:literal, $mr:literal, $nr:literal, $kernel:ident, $rem:expr) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feature)]
         #[allow(clippy::too_many_arguments)]
@@ -599,13 +652,23 @@ macro_rules! simd_driver {
             csc: usize,
         ) {
             // SAFETY: this function only runs where its features were detected.
-            driver::<f32, $mr, $nr>(s, m, k, n, a, b, c, ldc, acc, |t, o, l, x| unsafe { $kernel(t, o, l, x) }, csc)
+            let kernel = |t: &Tile<'_, f32>, o, l, x| unsafe { $kernel(t, o, l, x) };
+            driver::<f32, $mr, $nr>(s, m, k, n, a, b, c, ldc, acc, kernel, $rem, csc)
         }
     };
 }
 
-simd_driver!(driver_avx512, "avx512f,avx2,fma", 8, 32, kernel_avx512);
-simd_driver!(driver_avx2, "avx2,fma", 6, 16, kernel_avx2);
+simd_driver!(driver_avx512, "avx512f,avx2,fma", 8, 32, kernel_avx512, None);
+// AVX2's 6-row tiles leave 4 rows over at the widths RL uses (64, 256, 400 = 6q + 4): a 4-row
+// kernel reads them in place and stores them straight into C.
+simd_driver!(
+    driver_avx2,
+    "avx2,fma",
+    6,
+    16,
+    kernel_avx2,
+    Some((4, &|t: &Tile<'_, f32>, o, l, x| unsafe { kernel_avx2_rows4(t, o, l, x) }))
+);
 
 /// Packs `rows × cols` of `v` starting at `(r0, c0)` into `dst` as `cols` groups of `R` values
 /// (`dst[j * R + i] = v(r0 + i, c0 + j)`), zero-padding missing rows.
@@ -735,6 +798,9 @@ pub(crate) struct Tile<'a, T> {
     pub ldb: usize,
 }
 
+/// A micro-kernel for tiles of fewer rows than the driver's, with that row count.
+type RemKernel<'k, T> = Option<(usize, &'k dyn Fn(&Tile<'_, T>, *mut T, usize, bool))>;
+
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn driver<T: Float, const MR: usize, const NR: usize>(
@@ -748,6 +814,7 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     ldc: usize,
     accumulate: bool,
     kernel: impl Fn(&Tile<'_, T>, *mut T, usize, bool),
+    rem: RemKernel<'_, T>,
     csc: usize,
 ) {
     // SAFETY (every write through `c` below): the callers check that `(m − 1)·ldc + (n − 1)·csc`
@@ -782,9 +849,15 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
     }
     for ib in 0..mp {
         let rows = MR.min(m - ib * MR);
+        // A last block of exactly the remainder kernel's rows is computed whole by that kernel.
+        let short = rem.filter(|&(r, _)| r == rows && rows < MR).map(|(_, k)| k);
+        let run = |t: &Tile<'_, T>, out: *mut T, ldc: usize, acc: bool| match short {
+            Some(k) => k(t, out, ldc, acc),
+            None => kernel(t, out, ldc, acc),
+        };
         // A's full blocks are read in place (the kernel broadcasts single values, any stride works);
         // a partial last block is packed with zero rows.
-        let (a_blk, a_rs, a_cs): (&[T], usize, usize) = if rows == MR {
+        let (a_blk, a_rs, a_cs): (&[T], usize, usize) = if rows == MR || short.is_some() {
             (&a.data[ib * MR * a.rs..], a.rs, a.cs)
         } else {
             pack::<T, MR>(&mut s.apack[..k * MR], &a, ib * MR, rows, 0, k);
@@ -795,13 +868,13 @@ fn driver<T: Float, const MR: usize, const NR: usize>(
             let (b_pan, ldb): (&[T], usize) =
                 if b_direct(q) { (&b.data[q * NR..], b.rs) } else { (&s.bpack[q * k * NR..(q + 1) * k * NR], NR) };
             let t = Tile { k, a: a_blk, a_rs, a_cs, b: b_pan, ldb };
-            if csc == 1 && rows == MR && cols == NR {
+            if csc == 1 && (rows == MR || short.is_some()) && cols == NR {
                 // A full tile goes straight into C.
-                kernel(&t, at(ib * MR, q * NR), ldc, accumulate);
+                run(&t, at(ib * MR, q * NR), ldc, accumulate);
                 continue;
             }
             let mut tile = [[T::ZERO; NR]; MR];
-            kernel(&t, tile.as_mut_ptr() as *mut T, NR, false);
+            run(&t, tile.as_mut_ptr() as *mut T, NR, false);
             for (r, tile_row) in tile.iter().enumerate().take(rows) {
                 for (j, &t) in tile_row.iter().enumerate().take(cols) {
                     let x = at(ib * MR + r, q * NR + j);
@@ -901,6 +974,18 @@ simd_kernel!(
     _mm256_add_ps,
     _mm256_storeu_ps
 );
+simd_kernel!(
+    kernel_avx2_rows4,
+    "avx2,fma",
+    4,
+    8,
+    _mm256_setzero_ps,
+    _mm256_loadu_ps,
+    _mm256_set1_ps,
+    _mm256_fmadd_ps,
+    _mm256_add_ps,
+    _mm256_storeu_ps
+);
 
 #[cfg(test)]
 mod tests {
@@ -955,8 +1040,9 @@ mod tests {
         }
     }
 
-    /// The tiled products compute every entry as `fma(a_ip, b_pj, ·)` over p from 0, then add it to
-    /// C, whichever orientation (C or Cᵀ) the cost picks: so the choice never changes a result.
+    /// The tiled products and the row updates compute every entry as `fma(a_ip, b_pj, ·)` over p
+    /// from 0, then add it to C, whichever orientation (C or Cᵀ) the cost picks: so neither choice
+    /// changes a result.
     #[test]
     fn tiled_products_are_the_same_sum_in_either_orientation() {
         let mut seed = 7u64;
@@ -976,6 +1062,12 @@ mod tests {
             (100, 30, 70, true, false),
             (7, 9, 33, false, false),
             (13, 5, 70, true, true),
+            // Few steps of k (row updates): a 2-output layer's input gradient, a 4-input
+            // layer's forward pass, a transposed A.
+            (64, 2, 64, false, false),
+            (256, 1, 256, false, false),
+            (64, 4, 64, false, true),
+            (10, 3, 20, true, true),
         ];
         for isa in available() {
             let mut s = GemmScratch::<f32>::default();
