@@ -19,7 +19,7 @@
 //!   (`rows_axpy`), so their values equal the tiles';
 //! - products of at most four steps of k (a 4-input first layer's forward pass, a 2-output
 //!   layer's input gradient): the same row updates, B's rows gathered first when strided (64 ×
-//!   2 × 64: 1.22 → 0.6 µs on a Zen 3).
+//!   2 × 64: 0.84 → 0.66 µs on a Zen 3, `examples/gemm_shapes.rs`).
 //!
 //! [`gemm_on`] splits a product over a [`Team`]; see there.
 
