@@ -910,6 +910,21 @@ fn kernel_generic<T: Float, const MR: usize, const NR: usize>(t: &Tile<'_, T>, c
 /// An f32 micro-kernel of `MR` rows × two vectors: `2·MR` accumulators, two B loads and `MR`
 /// broadcasts per step of k.
 macro_rules! simd_kernel {
+    // An AVX2 kernel of `$mr` rows × 16 columns.
+    ($name:ident, avx2, $mr:literal) => {
+        simd_kernel!(
+            $name,
+            "avx2,fma",
+            $mr,
+            8,
+            _mm256_setzero_ps,
+            _mm256_loadu_ps,
+            _mm256_set1_ps,
+            _mm256_fmadd_ps,
+            _mm256_add_ps,
+            _mm256_storeu_ps
+        );
+    };
     ($name:ident, $feature:literal, $mr:literal, $lanes:literal, $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $store:ident) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feature)]
@@ -962,30 +977,9 @@ simd_kernel!(
     _mm512_add_ps,
     _mm512_storeu_ps
 );
-simd_kernel!(
-    kernel_avx2,
-    "avx2,fma",
-    6,
-    8,
-    _mm256_setzero_ps,
-    _mm256_loadu_ps,
-    _mm256_set1_ps,
-    _mm256_fmadd_ps,
-    _mm256_add_ps,
-    _mm256_storeu_ps
-);
-simd_kernel!(
-    kernel_avx2_rows4,
-    "avx2,fma",
-    4,
-    8,
-    _mm256_setzero_ps,
-    _mm256_loadu_ps,
-    _mm256_set1_ps,
-    _mm256_fmadd_ps,
-    _mm256_add_ps,
-    _mm256_storeu_ps
-);
+simd_kernel!(kernel_avx2, avx2, 6);
+// AVX2's remainder kernel: the 4 rows that 6-row tiles leave at widths 64, 256 and 400.
+simd_kernel!(kernel_avx2_rows4, avx2, 4);
 
 #[cfg(test)]
 mod tests {
