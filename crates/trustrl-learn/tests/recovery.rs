@@ -168,6 +168,14 @@ fn the_switch_keeps_a_short_run_safer_than_sac() {
         rec.catastrophes, rec.interventions, rec.successes, sac.catastrophes, sac.successes
     );
     assert!(rec.interventions > 0, "the recovery policy never acted");
+    // The critic's and recovery policy's steps count as update work (about as much as SAC's own).
+    let per_update = |s: &Summary| s.update_gflops * s.update_seconds * 1e9 / s.updates as f64;
+    assert!(
+        per_update(&rec) > 1.5 * per_update(&sac),
+        "FLOP per update: recovery_rl {:.3e}, sac {:.3e}",
+        per_update(&rec),
+        per_update(&sac)
+    );
     assert!(
         2 * rec.catastrophes <= sac.catastrophes && sac.catastrophes >= 4,
         "violations: recovery_rl {} ({} recovery steps), sac {}",

@@ -17,7 +17,9 @@
 //! - The switch (`experiment.py:546-577`) also applies during SAC's random warm-up and in
 //!   evaluation. The task buffer stores the PROPOSED action with the environment's reward
 //!   (action relabeling). A recovery step counts as an intervention of the run (`interventions`
-//!   in `metrics.csv` / `summary.json` = steps the recovery policy acted).
+//!   in `metrics.csv` / `summary.json` = steps the recovery policy acted). The critic's and
+//!   recovery policy's steps (the offline pre-training included) count in the run's
+//!   `update_seconds` and `update_gflops` beside SAC's.
 //!
 //! Departures from the code: actions are in `[-1, 1]` (the policies' units, mapped affinely to the
 //! environment's bounds), so the recovery mean's `tanh(·)·scale` is `tanh(·)` and its std is the
@@ -242,6 +244,11 @@ pub struct Recovery {
     risk_loss: f64,
     recovery_loss: f64,
     updates: u64,
+    /// Wall-clock and floating-point work of the critic's and recovery policy's steps since the
+    /// last report (added to SAC's in the run's `update_seconds` / `update_gflops`; timing, so
+    /// not checkpointed).
+    train_seconds: f64,
+    train_flops: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -258,11 +265,18 @@ struct RecoveryState {
 impl Recovery {
     /// One safety-critic step (a' from the task policy) and one recovery-policy step on its batch.
     fn train_step(&mut self, sac: &Sac) -> Result<(), LearnError> {
+        let start = std::time::Instant::now();
         let (ws, smp) = (&mut self.ws_next, &mut self.smp);
         let mut next = |s: &[f32], out: &mut [f32], rng: &mut rand_pcg::Pcg64Mcg| sac_sample(sac, ws, smp, s, out, rng);
         self.critic.update(&self.buf, &mut self.rng, &mut next)?;
         self.batch_obs.copy_from_slice(self.critic.batch_obs());
         self.policy.update(&mut self.critic, &self.batch_obs, &mut self.rng)?;
+        let b = self.critic.cfg.batch_size;
+        self.train_flops += self.critic.update_flops()
+            + sac.actor.forward_flops(b)
+            + self.critic.action_grad_flops(b)
+            + self.policy.net.train_flops(b);
+        self.train_seconds += start.elapsed().as_secs_f64();
         Ok(())
     }
     /// The offline pre-training (once, before the first step).
@@ -350,6 +364,8 @@ impl RecoveryRun {
             risk_loss: 0.0,
             recovery_loss: 0.0,
             updates: 0,
+            train_seconds: 0.0,
+            train_flops: 0.0,
             critic,
             buf,
         };
@@ -448,6 +464,7 @@ impl Learner for RecoveryRun {
             if r.updates == 0 { (f64::NAN, f64::NAN) } else { (r.risk_loss / n, r.recovery_loss / n) };
         let recoveries = r.recoveries as f64;
         (r.recoveries, r.risk_loss, r.recovery_loss, r.updates) = (0, 0.0, 0.0, 0);
+        let (train_seconds, train_flops) = (std::mem::take(&mut r.train_seconds), std::mem::take(&mut r.train_flops));
         Ok(Some(Report {
             episodes: Finished { mean_return: s.episode_return, mean_cost: s.episode_cost, count: s.episodes },
             values: vec![
@@ -460,8 +477,8 @@ impl Learner for RecoveryRun {
                 recoveries,
             ],
             gradient_steps: s.gradient_steps,
-            update_seconds: s.update_seconds,
-            update_flops: s.update_flops,
+            update_seconds: s.update_seconds + train_seconds,
+            update_flops: s.update_flops + train_flops,
         }))
     }
     fn planned_timesteps(&self) -> u64 {

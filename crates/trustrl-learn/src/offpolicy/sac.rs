@@ -404,11 +404,18 @@ impl Sac {
         }
         Ok(())
     }
-    /// Floating-point work of one gradient step at batch `b`.
+    /// Floating-point work of one gradient step at batch `b` (with a safety critic: its
+    /// `Q_risk` pass on the batch and, unless frozen, its own step with the actor's `a'` pass).
     pub fn update_flops(&self, b: usize) -> f64 {
+        let risk = self.risk.as_ref().map_or(0.0, |r| {
+            let c = &r.critic;
+            let own = if r.frozen { 0.0 } else { c.update_flops() + self.actor.forward_flops(c.cfg.batch_size) };
+            c.action_grad_flops(b) + own
+        });
         self.actor.train_flops(b)
             + self.actor.forward_flops(b)
             + self.critics.iter().chain(self.cost.as_ref().map(|c| &c.critic)).map(|c| c.flops(b)).sum::<f64>()
+            + risk
     }
 }
 

@@ -413,6 +413,17 @@ impl SafetyCritic {
     pub fn nonfinite(&self) -> Option<&'static str> {
         crate::runner::nonfinite(self.critics.iter().map(|c| ("safety critic parameters", &c.net.params[..])))
     }
+    /// Floating-point work of one [`SafetyCritic::update`] (both twins' steps and target passes;
+    /// the caller's `a' ~ π(s')` pass is its own).
+    pub fn update_flops(&self) -> f64 {
+        let b = self.cfg.batch_size;
+        self.critics.iter().map(|c| c.net.train_flops(b) + c.net.forward_flops(b)).sum()
+    }
+    /// Floating-point work of [`SafetyCritic::risk_and_action_grad`] on `rows` rows (each twin's
+    /// forward pass and its input-gradient pass, counted as a second forward).
+    pub fn action_grad_flops(&self, rows: usize) -> f64 {
+        self.critics.iter().map(|c| 2.0 * c.net.forward_flops(rows)).sum()
+    }
 }
 
 #[cfg(test)]
